@@ -1,0 +1,8 @@
+"""metawalker: learning to control the Meta passive dynamic walker.
+
+A faithful MuJoCo model of the 2D walker "Meta" (Schuitema, Hobbelen, Jonker,
+Wisse, Karssen, TU Delft 2005), its own PD hip controller, and the paper's
+learning controller: Watkins' Q(lambda) on CMAC tile coding.
+"""
+
+__version__ = "0.1.0"

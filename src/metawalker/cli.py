@@ -1,0 +1,295 @@
+"""The ``metawalker`` command line: thin wrappers around the package's rooms.
+
+Every command prints a short human summary, or one JSON object with ``--json``.
+Bad arguments give a one-line error on stderr and exit status 2; a failure
+while running gives a one-line error and exit status 1. Never a traceback,
+unless ``METAWALKER_DEBUG=1`` is set.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+from metawalker import __version__
+
+
+class UsageError(Exception):
+    """A bad argument: reported in one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:  # one line, no usage dump
+        raise UsageError(f"{self.prog}: {message} (see '{self.prog} --help')")
+
+
+def _positive_float(name: str) -> Callable[[str], float]:
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text}")
+        return value
+
+    return parse
+
+
+def _terrain(text: str):
+    from metawalker.robot.terrain import parse_terrain
+
+    try:
+        return parse_terrain(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _emit(obj: dict[str, Any], as_json: bool, human: Callable[[dict[str, Any]], str]) -> None:
+    if as_json:
+        print(json.dumps(obj, indent=None, sort_keys=False, default=_json_default))
+    else:
+        print(human(obj))
+
+
+def _json_default(obj: Any) -> Any:
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+# --------------------------------------------------------------------------- simulate
+def _load_controller(name: str, walker_limit: float):
+    from metawalker.control.pd import PDController
+
+    if name == "pd":
+        return PDController(torque_limit_nm=walker_limit), {}
+    path = Path(name)
+    if path.suffix == ".npz" or path.exists():
+        from metawalker.learning.policyfile import load_policy
+
+        policy = load_policy(path)
+        return policy.greedy_controller(), policy.walker_settings()
+    raise UsageError(
+        f"metawalker simulate: unknown controller {name!r}: use 'pd' or the path of a "
+        "policy file (.npz) written by 'metawalker learn'"
+    )
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from metawalker.report.stickfigure import StickFigureRenderer, snapshot, write_gif
+    from metawalker.sim.episode import run_controller
+    from metawalker.sim.walker import Walker
+
+    controller, settings = _load_controller(args.controller, 8.0)
+    control_hz = args.control_hz or settings.get("control_hz") or None
+    kwargs: dict[str, Any] = {"timeout_s": args.duration}
+    if control_hz:
+        kwargs["control_hz"] = control_hz
+    try:
+        walker = Walker(terrain=args.terrain, **kwargs)
+    except ValueError as exc:
+        raise UsageError(f"metawalker simulate: {exc}") from None
+    frames = []
+    renderer = StickFigureRenderer() if args.animate else None
+    every = max(1, round(walker.control_hz / args.fps)) if args.animate else 1
+
+    def record(w: Walker) -> None:
+        if renderer is not None and w.control_steps % every == 0:
+            label = f"{controller.name}  t = {w.time_s:5.2f} s   footsteps {w.footsteps}"
+            frames.append(renderer.draw(snapshot(w, renderer, label)))
+
+    summary = run_controller(
+        walker, controller, max_footsteps=args.max_footsteps, on_step=record if renderer else None
+    )
+    result = {
+        "controller": controller.name,
+        "terrain": walker.terrain.spec(),
+        "control_hz": walker.control_hz,
+        "duration_s": args.duration,
+        "footsteps": summary.footsteps,
+        "distance_m": summary.distance_m,
+        "time_s": summary.time_s,
+        "hip_speed_mps": summary.hip_speed_mps,
+        "motor_work_j": summary.motor_work_j,
+        "cost_of_transport": summary.cost_of_transport,
+        "step_length_m": summary.distance_m / summary.footsteps if summary.footsteps else None,
+        "step_frequency_hz": summary.footsteps / summary.time_s if summary.time_s else 0.0,
+        "ended_by": summary.ended_by,
+    }
+    if args.animate:
+        gif = write_gif(frames, args.animate, walker.control_hz / every)
+        result["animation"] = str(gif)
+
+    def human(r: dict[str, Any]) -> str:
+        cot = "n/a" if r["cost_of_transport"] is None else f"{r['cost_of_transport']:.3f}"
+        lines = [
+            f"controller {r['controller']} on {r['terrain']} at {r['control_hz']:g} Hz",
+            f"  footsteps          {r['footsteps']}",
+            f"  distance           {r['distance_m']:.2f} m in {r['time_s']:.2f} s",
+            f"  average hip speed  {r['hip_speed_mps']:.3f} m/s",
+            f"  steps              {r['step_frequency_hz']:.2f} Hz"
+            + (f", {r['step_length_m']:.3f} m long" if r["step_length_m"] else ""),
+            f"  cost of transport  {cot}  (motor work {r['motor_work_j']:.1f} J)",
+            f"  ended by           {r['ended_by']}",
+        ]
+        if "animation" in r:
+            lines.append(f"  animation          {r['animation']}")
+        return "\n".join(lines)
+
+    _emit(result, args.json, human)
+    return 0
+
+
+# --------------------------------------------------------------------------- model
+def cmd_model(args: argparse.Namespace) -> int:
+    from metawalker.robot.mjcf import SimOptions, build_mjcf
+
+    xml = build_mjcf(
+        terrain=args.terrain,
+        options=SimOptions(physics_dt_s=args.physics_dt),
+        hip_torque_limit_nm=args.torque_limit,
+    )
+    # Compile once so that a file we write is known to load.
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_string(xml)
+    if args.xml == "-":
+        sys.stdout.write(xml)
+        return 0
+    path = Path(args.xml)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(xml)
+    print(
+        f"wrote {path} ({model.nbody - 1} bodies, {model.njnt} joints, {model.ngeom} geoms; "
+        f"open it with: python -m mujoco.viewer --mjcf={path})"
+    )
+    return 0
+
+
+# --------------------------------------------------------------------------- bench
+def cmd_bench(args: argparse.Namespace) -> int:
+    from metawalker import benchmarks
+
+    result = benchmarks.bench_sim(seconds=args.seconds, **_hz(args))
+
+    def human(r: dict[str, Any]) -> str:
+        return "\n".join(
+            [
+                f"raw mj_step          {r['raw_mj_step_per_s']:,.0f} steps/s "
+                f"({r['raw_real_time_factor']:.1f}x real time at {r['physics_dt_s'] * 1e3:g} ms)",
+                f"PD walk at {r['control_hz']:g} Hz    {r['pd_walk_real_time_factor']:.1f}x real time",
+                f"ratio                {r['ratio']:.1%} of raw physics (target >= 90%)",
+                f"machine              {r['machine']['cpu']}, one core",
+            ]
+        )
+
+    _emit(result, args.json, human)
+    if args.out:
+        Path(args.out).write_text(json.dumps(result, indent=2, default=_json_default) + "\n")
+    return 0
+
+
+def _hz(args: argparse.Namespace) -> dict[str, float]:
+    return {"control_hz": args.control_hz} if args.control_hz else {}
+
+
+# --------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``metawalker`` command."""
+    p = _Parser(prog="metawalker", description="Learning to control the Meta passive dynamic walker.")
+    p.add_argument("--version", action="version", version=f"metawalker {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+
+    s = sub.add_parser("simulate", help="run a controller on the walker and summarise the walk")
+    s.add_argument("--controller", default="pd", help="'pd' (Meta's own) or a policy file (.npz)")
+    s.add_argument(
+        "--duration", type=_positive_float("duration"), default=60.0, help="simulated seconds (default 60)"
+    )
+    s.add_argument(
+        "--terrain",
+        type=_terrain,
+        default="flat",
+        help="flat | tiles:H_CM[:SEED] | ramp:DEG[:START_M] (default flat)",
+    )
+    s.add_argument(
+        "--control-hz",
+        type=_positive_float("control rate"),
+        default=None,
+        help="control rate in Hz (default: the policy's, else 25)",
+    )
+    s.add_argument(
+        "--max-footsteps", type=int, default=None, help="stop after this many footsteps (default: no limit)"
+    )
+    s.add_argument("--animate", metavar="FILE.gif", default=None, help="write a GIF of the walk")
+    s.add_argument("--fps", type=_positive_float("fps"), default=25.0, help="GIF frame rate")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.set_defaults(func=cmd_simulate)
+
+    m = sub.add_parser("model", help="write the MJCF model (opens in MuJoCo's viewer)")
+    m.add_argument("--xml", required=True, metavar="FILE", help="output file, or - for stdout")
+    m.add_argument(
+        "--terrain", type=_terrain, default="flat", help="flat | tiles:H_CM[:SEED] | ramp:DEG[:START_M]"
+    )
+    m.add_argument(
+        "--physics-dt",
+        type=_positive_float("physics step"),
+        default=0.001,
+        help="physics time step in s (default 0.001)",
+    )
+    m.add_argument(
+        "--torque-limit",
+        type=_positive_float("torque limit"),
+        default=None,
+        help="hip motor limit in N m (default 8)",
+    )
+    m.set_defaults(func=cmd_model)
+
+    b = sub.add_parser("bench", help="throughput benchmarks, one core")
+    b.add_argument("what", choices=["sim"], help="sim: PD walk vs raw mj_step")
+    b.add_argument(
+        "--seconds",
+        type=_positive_float("seconds"),
+        default=20.0,
+        help="simulated seconds per measurement (default 20)",
+    )
+    b.add_argument("--control-hz", type=_positive_float("control rate"), default=None)
+    b.add_argument("--out", default=None, help="also write the JSON result to this file")
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``metawalker`` console script."""
+    parser = build_parser()
+    debug = os.environ.get("METAWALKER_DEBUG") == "1"
+    try:
+        args = parser.parse_args(argv)
+        if getattr(args, "max_footsteps", None) is not None and args.max_footsteps < 1:
+            raise UsageError("metawalker simulate: --max-footsteps must be >= 1")
+        return int(args.func(args) or 0)
+    except UsageError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if debug:
+            raise
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"error: {msg} (set METAWALKER_DEBUG=1 for a traceback)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

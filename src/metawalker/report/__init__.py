@@ -1,0 +1,1 @@
+"""Reports: stick-figure frames and GIFs, plots and tables."""

@@ -1,0 +1,505 @@
+"""The Walker: Meta in MuJoCo, stepped one control step at a time.
+
+A :class:`Walker` owns one compiled MuJoCo model and data. It resets to the
+paper's initial condition, applies a hip torque for one control step, and does
+at physics rate what the robot's own hardware does: foot switches, heel-strike
+detection, knee latches, motor work. It reports events (footstep, fall,
+numerical blow-up, timeout) and measures (hip position and speed, motor work,
+cost of transport). It knows nothing of learning or rewards.
+
+Angles are absolute (against the vertical), positive when the top of a link is
+ahead of its bottom; torques are in N m; the hip torque is the motor torque on
+the angle ``left thigh - right thigh``, so a positive torque swings the right
+leg forward relative to the left.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Literal, NamedTuple
+
+import mujoco
+import numpy as np
+
+from metawalker.robot.mjcf import TILE_HALF_DEPTH_M, SimOptions, build_mjcf, ramp_box_pose
+from metawalker.robot.params import GRAVITY_MPS2, META, RobotParams
+from metawalker.robot.terrain import FlatTerrain, RampTerrain, Terrain, TileTerrain
+from metawalker.sim import kernel as K  # noqa: N812 - the kernel layout constants read as K.Q_X
+
+Side = Literal["L", "R"]
+
+DEFAULT_CONTROL_HZ = 25.0
+"""Default control rate of the hip controller (Hz). *[choice]*, see ``docs/learner.md``."""
+
+MAX_PENETRATION_M = 0.03
+"""A foot deeper than this in the floor is a numerical blow-up (m)."""
+
+
+@dataclass(frozen=True)
+class InitialCondition:
+    """The state a learning run starts from (the paper's section III-E).
+
+    :param stance_thigh_rad: absolute angle of the stance (left) leg (rad); positive:
+        the hip is ahead of the foot.
+    :param swing_thigh_rad: absolute angle of the swing (right) leg (rad); negative:
+        the foot reaches forward.
+    :param angular_velocity_rps: angular velocity of every body part (rad/s),
+        positive = rotating forward, about the stance foot's contact point.
+    :param stance: which leg stands on the floor.
+    """
+
+    stance_thigh_rad: float = 0.17
+    swing_thigh_rad: float = -0.5
+    angular_velocity_rps: float = 0.55
+    stance: Side = "L"
+
+
+PAPER_INITIAL = InitialCondition()
+"""Left leg 0.17 rad, right leg -0.5 rad, 0.55 rad/s for all bodies."""
+
+
+@dataclass(frozen=True)
+class GaitLogic:
+    """The robot's own low-level logic, run at physics rate.
+
+    :param touch_threshold_n: normal force above which a foot switch (or a fall
+        detector) reads "contact" (N). *[choice]*
+    :param knee_straight_rad: knee angle below which a knee counts as straight (rad).
+    :param knee_flexed_rad: flexion after which a released knee re-latches on
+        reaching straight again (rad). *[choice]*
+    :param min_step_length_m: a heel strike needs the landing foot at least this far
+        ahead of the stance foot (m). *[choice]*, see FINDINGS in ``docs/model.md``.
+    :param max_hip_angle_rad: a heel strike with a larger angle between the thighs
+        is not counted as a footstep (the paper's 1.2 rad rule).
+    :param knee_release_delay_s: delay between heel strike and releasing the new
+        swing leg's knee latch (s). *[choice]*
+    :param min_step_interval_s: heel strikes closer together than this are ignored
+        (switch debouncing, s). *[choice]*
+    :param max_speed: any generalized velocity above this (m/s or rad/s) is a
+        numerical blow-up.
+    """
+
+    touch_threshold_n: float = 0.5
+    knee_straight_rad: float = 0.02
+    knee_flexed_rad: float = 0.1
+    min_step_length_m: float = 0.1
+    max_hip_angle_rad: float = 1.2
+    knee_release_delay_s: float = 0.0
+    min_step_interval_s: float = 0.1
+    max_speed: float = 100.0
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first impossible value."""
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not math.isfinite(value) or value < 0:
+                raise ValueError(f"gait.{f.name} must be a finite value >= 0, got {value}")
+        if self.max_speed <= 0 or self.max_hip_angle_rad <= 0:
+            raise ValueError("gait.max_speed and gait.max_hip_angle_rad must be > 0")
+
+
+class StepResult(NamedTuple):
+    """What happened during one control step.
+
+    :param footsteps: counted footsteps (heel strikes passing the 1.2 rad rule).
+    :param step_length_m: summed forward length of those footsteps (m).
+    :param touchdowns: heel strikes, counted or not.
+    :param work_j: motor work, integral of ``|torque * hip angular velocity|`` (J).
+    :param hip_dx_m: forward displacement of the hip (m).
+    :param event: ``None`` while running, else ``"fall"``, ``"blowup"`` or ``"timeout"``.
+    """
+
+    footsteps: int
+    step_length_m: float
+    touchdowns: int
+    work_j: float
+    hip_dx_m: float
+    event: str | None
+
+
+@dataclass(frozen=True)
+class WalkerState:
+    """A full snapshot, for logging and drawing (slow path; not used in learning).
+
+    Angles in rad, rates in rad/s, positions in m (x forward, z up).
+    """
+
+    time_s: float
+    stance: Side
+    hip_xz: tuple[float, float]
+    hip_velocity_xz: tuple[float, float]
+    body_angle: float
+    thigh_angles: tuple[float, float]
+    shank_angles: tuple[float, float]
+    foot_angles: tuple[float, float]
+    thigh_rates: tuple[float, float]
+    shank_rates: tuple[float, float]
+    knee_angles: tuple[float, float]
+    knee_latched: tuple[bool, bool]
+    foot_switches: tuple[bool, bool]
+    points: dict[str, tuple[float, float]]
+    footsteps: int
+    motor_work_j: float
+
+
+def steps_per_control(control_dt_s: float, physics_dt_s: float) -> int:
+    """Whole number of physics steps in one control step; ``ValueError`` otherwise."""
+    if not (control_dt_s > 0 and math.isfinite(control_dt_s)):
+        raise ValueError(f"control step must be a positive time, got {control_dt_s} s")
+    ratio = control_dt_s / physics_dt_s
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > 1e-6 * max(1.0, ratio):
+        raise ValueError(
+            f"the physics step ({physics_dt_s * 1e3:g} ms) does not divide the control "
+            f"step ({control_dt_s * 1e3:.6g} ms = {1 / control_dt_s:g} Hz); control rates that "
+            f"fit are "
+            f"{_nearby_rates(physics_dt_s, control_dt_s)}"
+        )
+    return n
+
+
+def _nearby_rates(physics_dt_s: float, control_dt_s: float) -> str:
+    good = [hz for hz in range(10, 201) if abs(round(1 / (hz * physics_dt_s)) * hz * physics_dt_s - 1) < 1e-9]
+    near = sorted(good, key=lambda hz: abs(hz - 1 / control_dt_s))[:3]
+    return ", ".join(f"{hz} Hz" for hz in sorted(near)) + " (or a physics step that divides the control step)"
+
+
+class Walker:
+    """Meta on a floor, stepped by control steps with a given hip torque.
+
+    :param params: the robot (Table I and mechanism choices).
+    :param terrain: the floor; flat by default.
+    :param control_hz: control rate (Hz); its period must be a whole number of
+        physics steps, anything else raises ``ValueError``.
+    :param physics: physics time step (s) and integrator.
+    :param gait: the robot's low-level logic (foot switches, latches, footstep rule).
+    :param hip_torque_limit_nm: motor torque limit (N m); default from ``params``.
+    :param timeout_s: an episode ends with ``"timeout"`` after this simulated time
+        (s); ``None`` for no limit.
+    """
+
+    def __init__(
+        self,
+        params: RobotParams = META,
+        terrain: Terrain | None = None,
+        *,
+        control_hz: float = DEFAULT_CONTROL_HZ,
+        physics: SimOptions | None = None,
+        gait: GaitLogic | None = None,
+        hip_torque_limit_nm: float | None = None,
+        timeout_s: float | None = None,
+    ) -> None:
+        self.params = params
+        self.terrain: Terrain = terrain if terrain is not None else FlatTerrain()
+        self.physics = physics if physics is not None else SimOptions()
+        self.gait = gait if gait is not None else GaitLogic()
+        self.gait.validate()
+        if not (isinstance(control_hz, int | float) and math.isfinite(control_hz) and control_hz > 0):
+            raise ValueError(f"control rate must be a positive number of Hz, got {control_hz!r}")
+        if timeout_s is not None and not timeout_s > 0:
+            raise ValueError(f"timeout must be > 0 s, got {timeout_s}")
+        self.control_hz = float(control_hz)
+        self.control_dt_s = 1.0 / self.control_hz
+        self.n_substeps = steps_per_control(self.control_dt_s, self.physics.physics_dt_s)
+        self.timeout_s = timeout_s
+        self.torque_limit_nm = (
+            params.hip_torque_limit_nm if hip_torque_limit_nm is None else hip_torque_limit_nm
+        )
+        self.xml = build_mjcf(params, self.terrain, self.physics, self.torque_limit_nm)
+        self.model = mujoco.MjModel.from_xml_string(self.xml)
+        self.data = mujoco.MjData(self.model)
+        self._stepper = K.make_stepper(self.model, self.data)
+        self._ks = np.zeros(K.KS_SIZE)
+        self._out = np.zeros(K.OUT_SIZE)
+        self._obs = np.zeros(K.OBS_SIZE)
+        g = self.gait
+        self._cfg = np.zeros(K.CFG_SIZE)
+        self._cfg[K.CFG_DT] = self.physics.physics_dt_s
+        self._cfg[K.CFG_TOUCH_N] = g.touch_threshold_n
+        self._cfg[K.CFG_KNEE_STRAIGHT] = g.knee_straight_rad
+        self._cfg[K.CFG_KNEE_FLEXED] = g.knee_flexed_rad
+        self._cfg[K.CFG_MIN_STEP] = g.min_step_length_m
+        self._cfg[K.CFG_MAX_HIP_ANGLE] = g.max_hip_angle_rad
+        self._cfg[K.CFG_UNLATCH_DELAY] = g.knee_release_delay_s
+        self._cfg[K.CFG_MIN_INTERVAL] = g.min_step_interval_s
+        self._cfg[K.CFG_MAX_SPEED] = g.max_speed
+        self._tile_geoms: np.ndarray | None = None
+        if isinstance(self.terrain, TileTerrain):
+            self._tile_geoms = np.array(
+                [self.model.geom(f"tile_{i}").id for i in range(self.terrain.n_tiles)]
+            )
+            self._tile_heights = self.terrain.initial_heights()
+        self._ramp_body = self.model.body("ramp").id if isinstance(self.terrain, RampTerrain) else -1
+        self._steps = 0
+        self._event: str | None = "not reset"
+        self._start_x = 0.0
+        self.reset()
+
+    # ------------------------------------------------------------------ terrain
+    def set_tile_heights(self, heights_m: np.ndarray) -> None:
+        """Move the floor tiles to new top heights (m) without rebuilding the model."""
+        if self._tile_geoms is None:
+            raise ValueError(f"terrain {self.terrain.spec()!r} has no tiles")
+        heights = np.asarray(heights_m, dtype=float)
+        if heights.shape != self._tile_geoms.shape or not np.all(np.isfinite(heights)):
+            raise ValueError(f"need {self._tile_geoms.size} finite tile heights, got {heights.shape}")
+        self.model.geom_pos[self._tile_geoms, 2] = heights - TILE_HALF_DEPTH_M
+        self._tile_heights = heights.copy()
+
+    @property
+    def tile_heights_m(self) -> np.ndarray | None:
+        """Current tile top heights (m), or ``None`` for a terrain without tiles."""
+        return None if self._tile_geoms is None else self._tile_heights.copy()
+
+    def set_ramp_slope(self, slope_rad: float) -> None:
+        """Change the ramp's slope (rad, positive uphill) without rebuilding the model."""
+        if not isinstance(self.terrain, RampTerrain):
+            raise ValueError(f"terrain {self.terrain.spec()!r} has no ramp")
+        self.terrain = RampTerrain(slope_rad, self.terrain.start_x_m, self.terrain.extent_m)
+        pos, pitch = ramp_box_pose(self.terrain)
+        quat = np.array([np.cos(pitch / 2), 0.0, np.sin(pitch / 2), 0.0])
+        # The model's pose is what reset() restores; the data's is the current one.
+        self.model.body_pos[self._ramp_body] = pos
+        self.model.body_quat[self._ramp_body] = quat
+        mocap = self.model.body_mocapid[self._ramp_body]
+        self.data.mocap_pos[mocap] = pos
+        self.data.mocap_quat[mocap] = quat
+
+    def floor_height_at(self, x_m: float) -> float:
+        """Height of the floor's top surface at forward position ``x_m`` (m)."""
+        if isinstance(self.terrain, TileTerrain):
+            return float(self._tile_heights[self.terrain.tile_index(x_m)])
+        return self.terrain.height_at(x_m)
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, initial: InitialCondition = PAPER_INITIAL) -> np.ndarray:
+        """Put the robot in ``initial`` with the stance foot's lowest point on the floor.
+
+        Returns the stance/swing state (see :attr:`obs`).
+        """
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        stance = 0 if initial.stance == "L" else 1
+        thigh = [0.0, 0.0]
+        thigh[stance] = initial.stance_thigh_rad
+        thigh[1 - stance] = initial.swing_thigh_rad
+        pitch = 0.5 * (thigh[0] + thigh[1])
+        d.qpos[K.Q_PITCH] = pitch
+        d.qpos[K.Q_HIP[0]] = thigh[0] - pitch
+        d.qpos[K.Q_HIP[1]] = thigh[1] - pitch
+        d.qpos[K.Q_X] = 0.0
+        d.qpos[K.Q_Z] = 0.0
+        d.eq_active[:] = 1
+        mujoco.mj_kinematics(m, d)
+        r = self.params.foot.radius_m
+        foot_geoms = [m.geom(f"{part}_{'LR'[stance]}").id for part in ("heel", "toe")]
+        low = min(foot_geoms, key=lambda g: d.geom_xpos[g, 2])
+        cx, cz = d.geom_xpos[low, 0], d.geom_xpos[low, 2] - r
+        # Contact point at x = 0, resting on the floor there.
+        d.qpos[K.Q_X] = -cx
+        d.qpos[K.Q_Z] = self.floor_height_at(0.0) - cz
+        w = initial.angular_velocity_rps
+        # The hip (the body frame's origin) relative to the contact point (0, floor).
+        hip_rel_x = float(d.qpos[K.Q_X])
+        hip_rel_z = float(d.qpos[K.Q_Z]) - self.floor_height_at(0.0)
+        # Rigid rotation at w about +y through the contact point: v = w * (r_z, -r_x).
+        d.qvel[:] = 0.0
+        d.qvel[K.Q_X] = w * hip_rel_z
+        d.qvel[K.Q_Z] = -w * hip_rel_x
+        d.qvel[K.Q_PITCH] = w
+        mujoco.mj_forward(m, d)
+        self._ks[:] = 0.0
+        self._ks[K.KS_STANCE] = stance
+        self._ks[K.KS_SWITCH_L if stance == 0 else K.KS_SWITCH_R] = 1.0
+        self._ks[K.KS_UNLATCH_TIMER] = -1.0
+        self._ks[K.KS_SINCE_TOUCHDOWN] = 1.0
+        self._cfg[K.CFG_TORQUE] = 0.0
+        K.write_obs(d.qpos, d.qvel, stance, self._obs)
+        self._steps = 0
+        self._event = None
+        self._start_x = float(d.qpos[K.Q_X])
+        return self._obs
+
+    def step(self, hip_torque_nm: float) -> StepResult:
+        """Apply ``hip_torque_nm`` (clipped to the limit) for one control step."""
+        if self._event is not None:
+            raise RuntimeError(f"the episode has ended ({self._event}); call reset() first")
+        tau = float(hip_torque_nm)
+        if not math.isfinite(tau):
+            raise ValueError(f"hip torque must be finite, got {hip_torque_nm!r}")
+        limit = self.torque_limit_nm
+        tau = limit if tau > limit else (-limit if tau < -limit else tau)
+        d = self.data
+        d.ctrl[0] = tau
+        self._cfg[K.CFG_TORQUE] = tau
+        x0 = d.qpos[0]
+        status = self._stepper(self.n_substeps, self._ks, self._cfg, self._out, self._obs)
+        self._steps += 1
+        out = self._out
+        event = None
+        if status == 1:
+            event = "fall"
+        elif status == 2 or abs(d.time - self._steps * self.control_dt_s) > 0.5 * self.control_dt_s:
+            # MuJoCo resets the data on a bad acceleration; the clock jumping back shows it.
+            event = "blowup"
+        elif d.ncon and d.contact.dist.min() < -MAX_PENETRATION_M:
+            event = "blowup"
+        elif self.timeout_s is not None and self._steps * self.control_dt_s >= self.timeout_s - 1e-9:
+            event = "timeout"
+        self._event = event
+        return StepResult(
+            int(out[K.OUT_FOOTSTEPS]),
+            float(out[K.OUT_STEP_LENGTH]),
+            int(out[K.OUT_TOUCHDOWNS]),
+            float(out[K.OUT_WORK]),
+            float(d.qpos[0] - x0),
+            event,
+        )
+
+    def step_symmetric(self, swing_torque_nm: float) -> StepResult:
+        """One control step with a torque in stance/swing terms (N m).
+
+        Positive ``swing_torque_nm`` swings the swing leg forward relative to the
+        stance leg, whichever leg that is: the motor torque is negated when the
+        right leg stands (the paper's mirroring).
+        """
+        return self.step(-swing_torque_nm if self._ks[K.KS_STANCE] != 0 else swing_torque_nm)
+
+    # ------------------------------------------------------------------ readings
+    @property
+    def obs(self) -> np.ndarray:
+        """The stance/swing state, updated in place by every step (rad, rad/s).
+
+        ``[stance thigh angle, its rate, swing thigh angle, its rate,
+        swing shank angle, its rate]``, all absolute.
+        """
+        return self._obs
+
+    @property
+    def ended_by(self) -> str | None:
+        """What ended the episode (``fall``, ``blowup``, ``timeout``), or ``None``."""
+        return self._event
+
+    @property
+    def stance(self) -> Side:
+        """The current stance leg."""
+        return "L" if self._ks[K.KS_STANCE] == 0 else "R"
+
+    @property
+    def mirrored(self) -> bool:
+        """True when the right leg is the stance leg (the learner's mirrored case)."""
+        return self._ks[K.KS_STANCE] != 0
+
+    @property
+    def control_steps(self) -> int:
+        """Control steps taken since reset."""
+        return self._steps
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time since reset (s)."""
+        return self._steps * self.control_dt_s
+
+    @property
+    def hip_x_m(self) -> float:
+        """Forward position of the hip (m)."""
+        return float(self.data.qpos[K.Q_X])
+
+    @property
+    def hip_speed_mps(self) -> float:
+        """Instantaneous forward speed of the hip (m/s)."""
+        return float(self.data.qvel[K.Q_X])
+
+    @property
+    def distance_m(self) -> float:
+        """Forward distance of the hip since reset (m)."""
+        return self.hip_x_m - self._start_x
+
+    @property
+    def average_speed_mps(self) -> float:
+        """Average forward hip speed since reset (m/s)."""
+        t = self.time_s
+        return self.distance_m / t if t > 0 else 0.0
+
+    @property
+    def footsteps(self) -> int:
+        """Counted footsteps since reset."""
+        return int(self._ks[K.KS_FOOTSTEPS])
+
+    @property
+    def motor_work_j(self) -> float:
+        """Motor work since reset (J): integral of ``|torque * hip angular velocity|``."""
+        return float(self._ks[K.KS_WORK])
+
+    @property
+    def cost_of_transport(self) -> float:
+        """Specific cost of transport since reset: work / (m g d); ``inf`` for d <= 0."""
+        return specific_cost_of_transport(self.motor_work_j, self.params.total_mass_kg, self.distance_m)
+
+    def knee_latched(self, side: Side) -> bool:
+        """Whether the knee latch of ``side`` is engaged."""
+        return bool(self.data.eq_active[K.EQ_LATCH[0 if side == "L" else 1]])
+
+    def set_knee_latch(self, side: Side, engaged: bool) -> None:
+        """Engage or release a knee latch by hand (takes effect at the next physics step).
+
+        The robot's own logic keeps operating the latches at heel strike.
+        """
+        self.data.eq_active[K.EQ_LATCH[0 if side == "L" else 1]] = 1 if engaged else 0
+
+    def foot_switches(self) -> tuple[bool, bool]:
+        """Left and right foot switch readings (contact force above threshold)."""
+        s, thr = self.data.sensordata, self.gait.touch_threshold_n
+        return (s[0] + s[1] > thr, s[2] + s[3] > thr)
+
+    def state(self) -> WalkerState:
+        """A full named snapshot of the robot (slow; for logging and drawing)."""
+        d, m = self.data, self.model
+        q, v = d.qpos, d.qvel
+        pitch = float(q[K.Q_PITCH])
+        thighs = tuple(pitch + float(q[K.Q_HIP[s]]) for s in (0, 1))
+        shanks = tuple(thighs[s] + float(q[K.Q_KNEE[s]]) for s in (0, 1))
+        feet = tuple(shanks[s] + float(q[K.Q_ANKLE[s]]) for s in (0, 1))
+        thigh_rates = tuple(float(v[K.Q_PITCH] + v[K.Q_HIP[s]]) for s in (0, 1))
+        shank_rates = tuple(thigh_rates[s] + float(v[K.Q_KNEE[s]]) for s in (0, 1))
+
+        def xz(body: str) -> tuple[float, float]:
+            p = d.xpos[m.body(body).id]
+            return (float(p[0]), float(p[2]))
+
+        def gxz(geom: str) -> tuple[float, float]:
+            p = d.geom_xpos[m.geom(geom).id]
+            return (float(p[0]), float(p[2]))
+
+        points = {"hip": xz("body"), "head": gxz("head")}
+        for s in "LR":
+            points[f"knee_{s}"] = xz(f"shank_{s}")
+            points[f"ankle_{s}"] = xz(f"foot_{s}")
+            points[f"heel_{s}"] = gxz(f"heel_{s}")
+            points[f"toe_{s}"] = gxz(f"toe_{s}")
+        return WalkerState(
+            time_s=self.time_s,
+            stance=self.stance,
+            hip_xz=(float(q[K.Q_X]), float(q[K.Q_Z])),
+            hip_velocity_xz=(float(v[K.Q_X]), float(v[K.Q_Z])),
+            body_angle=pitch,
+            thigh_angles=thighs,
+            shank_angles=shanks,
+            foot_angles=feet,
+            thigh_rates=thigh_rates,
+            shank_rates=shank_rates,
+            knee_angles=(float(q[K.Q_KNEE[0]]), float(q[K.Q_KNEE[1]])),
+            knee_latched=(self.knee_latched("L"), self.knee_latched("R")),
+            foot_switches=self.foot_switches(),
+            points=points,
+            footsteps=self.footsteps,
+            motor_work_j=self.motor_work_j,
+        )
+
+
+def specific_cost_of_transport(work_j: float, mass_kg: float, distance_m: float) -> float:
+    """Specific cost of transport ``work / (m g d)`` (dimensionless); ``inf`` if d <= 0."""
+    if distance_m <= 0:
+        return math.inf
+    return work_j / (mass_kg * GRAVITY_MPS2 * distance_m)

@@ -1,0 +1,81 @@
+"""The command line: JSON output, one-line errors, written files."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import pytest
+
+from metawalker.cli import main
+
+SIMULATE_KEYS = {"footsteps", "distance_m", "hip_speed_mps", "cost_of_transport", "ended_by"}
+
+
+def test_simulate_json_parses_and_has_the_keys(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", "--controller", "pd", "--duration", "5", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) >= SIMULATE_KEYS
+    assert out["ended_by"] == "timeout"
+    assert out["footsteps"] >= 3
+
+
+def test_simulate_human_summary_and_gif(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    gif = tmp_path / "walk.gif"
+    assert main(["simulate", "--duration", "2", "--animate", str(gif)]) == 0
+    text = capsys.readouterr().out
+    assert "footsteps" in text and "ended by" in text
+    from PIL import Image
+
+    with Image.open(gif) as im:
+        assert im.n_frames == 51  # 2 s at 25 fps, plus the initial frame
+        assert im.size == (480, 320)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "--duration", "-1"],
+        ["simulate", "--duration", "abc"],
+        ["simulate", "--terrain", "lava"],
+        ["simulate", "--terrain", "tiles:-2"],
+        ["simulate", "--controller", "nonsense"],
+        ["simulate", "--control-hz", "30"],
+        ["simulate", "--max-footsteps", "0"],
+        ["simulate", "--bogus-flag"],
+        ["frobnicate"],
+        ["model"],
+    ],
+)
+def test_bad_arguments_give_one_line_and_nonzero_exit(
+    argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code != 0
+    assert len(err.strip().splitlines()) == 1, err
+    assert err.startswith("error:")
+    assert "Traceback" not in err
+
+
+def test_console_script_errors_without_traceback() -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "metawalker.cli", "simulate", "--terrain", "lava"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert "terrain" in proc.stderr
+
+
+@pytest.mark.parametrize("terrain", ["flat", "tiles:1:2", "ramp:2"])
+def test_model_writes_loadable_mjcf(tmp_path: Path, terrain: str) -> None:
+    path = tmp_path / "meta.xml"
+    assert main(["model", "--xml", str(path), "--terrain", terrain]) == 0
+    model = mujoco.MjModel.from_xml_path(str(path))
+    assert model.nu == 1 and model.nq == 9

@@ -1,0 +1,152 @@
+"""The compiled model against Table I, and the terrains."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from metawalker.robot import META, SimOptions, build_mjcf, parse_terrain
+from metawalker.robot.terrain import FlatTerrain, RampTerrain, TileTerrain
+from metawalker.sim.walker import Walker
+
+# Table I of the paper: mass [kg], inertia [kg m^2], CoM offset in the body frame [m].
+TABLE_I = {
+    "body": (8.0, 0.11, (0.02, 0.0, 0.2)),
+    "thigh_L": (0.7, 0.005, (0.0, 0.0, -0.15)),
+    "thigh_R": (0.7, 0.005, (0.0, 0.0, -0.15)),
+    "shank_L": (0.7, 0.005, (0.0, 0.0, -0.15)),
+    "shank_R": (0.7, 0.005, (0.0, 0.0, -0.15)),
+    "foot_L": (0.1, 0.0001, (0.015, 0.0, 0.0)),
+    "foot_R": (0.1, 0.0001, (0.015, 0.0, 0.0)),
+}
+
+
+@pytest.fixture(scope="module")
+def model() -> mujoco.MjModel:
+    return mujoco.MjModel.from_xml_string(build_mjcf())
+
+
+def test_total_mass_is_11_kg(model: mujoco.MjModel) -> None:
+    assert model.body_mass.sum() == pytest.approx(11.0, abs=1e-12)
+    assert META.total_mass_kg == pytest.approx(11.0)
+
+
+@pytest.mark.parametrize("body", sorted(TABLE_I))
+def test_each_body_matches_table_i(model: mujoco.MjModel, body: str) -> None:
+    mass, inertia, com = TABLE_I[body]
+    b = model.body(body)
+    assert b.mass[0] == pytest.approx(mass)
+    assert b.inertia[1] == pytest.approx(inertia)  # pitch axis (y)
+    np.testing.assert_allclose(b.ipos, com, atol=1e-12)
+
+
+def test_link_lengths_and_foot_geometry(model: mujoco.MjModel) -> None:
+    # Knee 0.3 m below the hip, ankle 0.3 m below the knee.
+    np.testing.assert_allclose(model.body("shank_L").pos, (0, 0, -0.3))
+    np.testing.assert_allclose(model.body("foot_L").pos, (0, 0, -0.3))
+    heel, toe = model.geom("heel_L"), model.geom("toe_L")
+    assert heel.size[0] == pytest.approx(0.02) and toe.size[0] == pytest.approx(0.02)
+    assert toe.pos[0] - heel.pos[0] == pytest.approx(0.06)
+    # The ankle sits 0.015 m behind the foot's midpoint.
+    assert (heel.pos[0] + toe.pos[0]) / 2 == pytest.approx(0.015)
+
+
+def test_only_feet_and_fall_detectors_collide(model: mujoco.MjModel) -> None:
+    colliding = {model.geom(i).name for i in range(model.ngeom) if model.geom_contype[i] == 2}
+    assert colliding == {"heel_L", "toe_L", "heel_R", "toe_R", "head", "hip", "knee_L", "knee_R"}
+
+
+def test_motor_limit_default_and_custom() -> None:
+    m = mujoco.MjModel.from_xml_string(build_mjcf())
+    np.testing.assert_allclose(m.actuator_ctrlrange[0], (-8, 8))
+    m10 = mujoco.MjModel.from_xml_string(build_mjcf(hip_torque_limit_nm=10.0))
+    np.testing.assert_allclose(m10.actuator_ctrlrange[0], (-10, 10))
+    with pytest.raises(ValueError, match="torque limit"):
+        build_mjcf(hip_torque_limit_nm=0.0)
+
+
+def test_hip_motor_exerts_no_torque_on_the_body() -> None:
+    """Equal and opposite torques on the thighs: the body's pitch gets none."""
+    m = mujoco.MjModel.from_xml_string(build_mjcf())
+    d = mujoco.MjData(m)
+    d.ctrl[0] = 5.0
+    mujoco.mj_forward(m, d)
+    assert d.qfrc_actuator[2] == pytest.approx(0.0)
+    assert d.qfrc_actuator[3] == pytest.approx(5.0)
+    assert d.qfrc_actuator[6] == pytest.approx(-5.0)
+
+
+@pytest.mark.parametrize(
+    ("spec", "kind"),
+    [
+        ("flat", FlatTerrain),
+        ("tiles:1", TileTerrain),
+        ("tiles:2.5:7", TileTerrain),
+        ("ramp:2", RampTerrain),
+        ("ramp:-1.5:3", RampTerrain),
+    ],
+)
+def test_terrain_specs_parse_and_build(spec: str, kind: type) -> None:
+    terrain = parse_terrain(spec)
+    assert isinstance(terrain, kind)
+    mujoco.MjModel.from_xml_string(build_mjcf(terrain=terrain))
+
+
+@pytest.mark.parametrize(
+    "spec", ["hills", "tiles", "tiles:x", "tiles:-1", "tiles:50", "ramp:45", "ramp:nan", "flat:1"]
+)
+def test_bad_terrain_specs_are_refused(spec: str) -> None:
+    with pytest.raises(ValueError, match=r"terrain|tile|ramp"):
+        parse_terrain(spec)
+
+
+def _surface_height(walker: Walker, x: float) -> float:
+    geom = np.zeros(1, dtype=np.int32)
+    # Rays from high above; the robot's geoms (group 1-3) are excluded.
+    dist = mujoco.mj_ray(
+        walker.model,
+        walker.data,
+        np.array([x, 0.0, 3.0]),
+        np.array([0.0, 0.0, -1.0]),
+        np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8),
+        1,
+        -1,
+        geom,
+    )
+    return 3.0 - dist
+
+
+def test_tile_heights_change_without_rebuilding() -> None:
+    walker = Walker(terrain=TileTerrain(0.02, seed=3), timeout_s=1.0)
+    model_before = walker.model
+    new = np.linspace(0.0, 0.02, walker.terrain.n_tiles)
+    walker.set_tile_heights(new)
+    walker.reset()
+    assert walker.model is model_before
+    t = walker.terrain
+    for i in (5, 17, 40):
+        x = t.start_x_m + (i + 0.5) * t.tile_length_m
+        assert _surface_height(walker, x) == pytest.approx(new[i], abs=1e-9)
+        assert walker.floor_height_at(x) == pytest.approx(new[i])
+    with pytest.raises(ValueError, match="tile heights"):
+        walker.set_tile_heights(new[:3])
+
+
+def test_ramp_slope_changes_without_rebuilding() -> None:
+    walker = Walker(terrain=RampTerrain(0.0), timeout_s=1.0)
+    walker.set_ramp_slope(math.radians(3.0))
+    walker.reset()
+    for x in (3.0, 5.0):
+        expected = (x - walker.terrain.start_x_m) * math.tan(math.radians(3.0))
+        assert _surface_height(walker, x) == pytest.approx(expected, abs=1e-9)
+    assert _surface_height(walker, 1.0) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_sim_options_are_validated() -> None:
+    with pytest.raises(ValueError, match="physics_dt_s"):
+        SimOptions(physics_dt_s=0.5)
+    with pytest.raises(ValueError, match="integrator"):
+        SimOptions(integrator="leapfrog")
