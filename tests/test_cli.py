@@ -79,3 +79,37 @@ def test_model_writes_loadable_mjcf(tmp_path: Path, terrain: str) -> None:
     assert main(["model", "--xml", str(path), "--terrain", terrain]) == 0
     model = mujoco.MjModel.from_xml_path(str(path))
     assert model.nu == 1 and model.nq == 9
+
+
+def test_learn_writes_its_folder_and_prints_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    argv = ["learn", "--problem", "walk", "--seed", "9", "--minutes", "1", "--out", str(out), "--json"]
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["problem"] == "walk" and summary["seed"] == 9
+    assert "first_walk_minutes" in summary
+    assert {p.name for p in out.iterdir()} == {"config.json", "curve.csv", "policy.npz", "summary.json"}
+    # ... and learning can continue from its policy.
+    more = tmp_path / "more"
+    assert main(["learn", "--from", str(out / "policy.npz"), "--minutes", "0.5", "--out", str(more),
+                 "--json", "--seed", "10"]) == 0
+    cont = json.loads(capsys.readouterr().out)
+    assert cont["learning_time_min"] > summary["learning_time_min"]
+    assert cont["from"]["policy"].endswith("policy.npz")
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["learn", "--problem", "dance"], ["learn", "--minutes", "0"], ["learn", "--seed", "-3"],
+     ["learn", "--control-hz", "33"], ["learn", "--terrain", "tiles:abc"], ["bench", "warp"]],
+)
+def test_learn_bad_arguments(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and err.startswith("error:")
+
+
+def test_bench_sim_runs_and_reports_a_ratio(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bench", "sim", "--seconds", "1", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["raw_mj_step_per_s"] > 0 and 0 < result["ratio"] < 2

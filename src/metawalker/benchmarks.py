@@ -9,9 +9,11 @@ and physics steps per second.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import platform
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import mujoco
@@ -22,14 +24,19 @@ from metawalker.sim import kernel
 from metawalker.sim.walker import DEFAULT_CONTROL_HZ, Walker
 
 
-def pin_to_one_core() -> int | None:
-    """Pin this process to one CPU (Linux); returns the CPU or ``None`` if unsupported."""
+@contextlib.contextmanager
+def one_core() -> Iterator[int | None]:
+    """Pin this process to one CPU while the block runs (Linux); yields the CPU or ``None``."""
     if not hasattr(os, "sched_setaffinity"):
-        return None
-    cpus = sorted(os.sched_getaffinity(0))
-    cpu = cpus[-1]
+        yield None
+        return
+    before = os.sched_getaffinity(0)
+    cpu = max(before)
     os.sched_setaffinity(0, {cpu})
-    return cpu
+    try:
+        yield cpu
+    finally:
+        os.sched_setaffinity(0, before)
 
 
 def machine_info() -> dict[str, Any]:
@@ -76,9 +83,12 @@ def _walk_states(walker: Walker, seconds: float) -> tuple[list[np.ndarray], list
     return states, torques
 
 
-def raw_physics_rate(walker: Walker, seconds: float = 20.0, repeats: int = 3) -> float:
-    """Physics steps per second of bare ``mj_step`` in C over the states of a PD walk."""
-    states, torques = _walk_states(walker, seconds)
+def replay_rate(walker: Walker, states: list[np.ndarray], torques: list[float], repeats: int = 3) -> float:
+    """Physics steps per second of bare ``mj_step`` in C from each recorded state.
+
+    Every state is restored, then advanced one control step with its torque;
+    only the ``mj_step`` calls are timed.
+    """
     m, d = walker.model, walker.data
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
     n = walker.n_substeps
@@ -94,6 +104,38 @@ def raw_physics_rate(walker: Walker, seconds: float = 20.0, repeats: int = 3) ->
         best = max(best, len(states) * n / elapsed)
     walker.reset()
     return best
+
+
+def raw_physics_rate(walker: Walker, seconds: float = 20.0, repeats: int = 3) -> float:
+    """Physics steps per second of bare ``mj_step`` in C over the states of a PD walk."""
+    states, torques = _walk_states(walker, seconds)
+    return replay_rate(walker, states, torques, repeats)
+
+
+def record_steps(walker: Walker, every: int = 1) -> tuple[list[np.ndarray], list[float]]:
+    """Make ``walker`` record (state, motor torque) before every ``every``-th control step.
+
+    Returns the two lists that fill up as the walker is stepped; for benchmarks only.
+    """
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    size = mujoco.mj_stateSize(walker.model, spec)
+    states: list[np.ndarray] = []
+    torques: list[float] = []
+    step = Walker.step
+    count = [0]
+
+    def recording_step(tau: float):
+        if count[0] % every == 0:
+            state = np.empty(size)
+            mujoco.mj_getState(walker.model, walker.data, state, spec)
+            states.append(state)
+            limit = walker.torque_limit_nm
+            torques.append(min(max(float(tau), -limit), limit))
+        count[0] += 1
+        return step(walker, tau)
+
+    walker.step = recording_step  # type: ignore[method-assign]
+    return states, torques
 
 
 def pd_walk_rate(walker: Walker, seconds: float = 20.0, repeats: int = 3) -> float:
@@ -113,13 +155,13 @@ def pd_walk_rate(walker: Walker, seconds: float = 20.0, repeats: int = 3) -> flo
 
 def bench_sim(control_hz: float = DEFAULT_CONTROL_HZ, seconds: float = 20.0) -> dict[str, Any]:
     """Raw ``mj_step`` throughput against a PD walk's real-time factor, one core."""
-    cpu = pin_to_one_core()
-    walker = Walker(control_hz=control_hz, timeout_s=None)
-    pd_walk_rate(walker, 1.0, 1)  # compile and warm caches
-    raw_steps = raw_physics_rate(walker, seconds)
+    with one_core() as cpu:
+        walker = Walker(control_hz=control_hz, timeout_s=None)
+        pd_walk_rate(walker, 1.0, 1)  # compile and warm caches
+        raw_steps = raw_physics_rate(walker, seconds)
+        pd_rtf = pd_walk_rate(walker, seconds)
     dt = walker.physics.physics_dt_s
     raw_rtf = raw_steps * dt
-    pd_rtf = pd_walk_rate(walker, seconds)
     return {
         "benchmark": "sim",
         "control_hz": control_hz,
@@ -133,3 +175,106 @@ def bench_sim(control_hz: float = DEFAULT_CONTROL_HZ, seconds: float = 20.0) -> 
         "pinned_cpu": cpu,
         "machine": machine_info(),
     }
+
+
+def describe_sim(r: dict[str, Any]) -> str:
+    """Human summary of :func:`bench_sim`."""
+    return "\n".join(
+        [
+            f"raw mj_step          {r['raw_mj_step_per_s']:,.0f} steps/s "
+            f"({r['raw_real_time_factor']:.1f}x real time at {r['physics_dt_s'] * 1e3:g} ms)",
+            f"PD walk at {r['control_hz']:g} Hz    {r['pd_walk_real_time_factor']:.1f}x real time",
+            f"ratio                {r['ratio']:.1%} of raw physics (target >= 90%)",
+            f"machine              {r['machine']['cpu']}, one core",
+        ]
+    )
+
+
+def bench_learn(
+    control_hz: float = DEFAULT_CONTROL_HZ, seconds: float = 600.0, seed: int = 0
+) -> dict[str, Any]:
+    """The learning loop's real-time factor and agent cost against raw ``mj_step``, one core.
+
+    Runs ``seconds`` of simulated learning (walk problem, from scratch) through
+    the real learning loop, then measures raw ``mj_step`` on the same model in
+    the same process, and the agent alone (tile coding + Q(lambda) update) on
+    the states the loop visited.
+    """
+    from metawalker.learning.qlambda import QLambdaAgent
+    from metawalker.learning.runs import RunConfig, _Session, make_coder
+
+    with one_core() as cpu:
+        config = RunConfig(problem="walk", seed=seed, minutes=seconds / 60.0, control_hz=control_hz)
+
+        def session() -> _Session:
+            return _Session(config, QLambdaAgent(make_coder(config), config.learner, seed), 0.0, 0)
+
+        session().learning_run()  # compile and warm caches
+        timed = session()
+        t0 = time.perf_counter()
+        while timed.learning_time_s < seconds:
+            timed.learning_run()
+        wall = time.perf_counter() - t0
+        steps = round(timed.learning_time_s * control_hz)
+        loop_rtf = timed.learning_time_s / wall
+        # The same session again (deterministic: the same states), recording every
+        # state, then bare mj_step from each of them: raw physics on this very work.
+        again = session()
+        states, torques = record_steps(again.walker)
+        while again.learning_time_s < seconds:
+            again.learning_run()
+        walker = timed.walker
+        raw_steps = replay_rate(walker, states, torques)
+        raw_rtf = raw_steps * walker.physics.physics_dt_s
+        # The agent alone, on states from a PD walk (the range a learner visits).
+        agent = QLambdaAgent(make_coder(config), config.learner, seed + 1)
+        pd = PDController()
+        obs = walker.reset()
+        states = []
+        for _ in range(2000):
+            states.append(obs.copy())
+            if walker.step_symmetric(pd.torque(obs)).event is not None:
+                obs = walker.reset()
+        agent.begin(states[0], 0.05)
+        t0 = time.perf_counter()
+        for s in states[1:]:
+            agent.step(0.1, s, 0.05)
+        agent_rate = (len(states) - 1) / (time.perf_counter() - t0)
+    per_step_physics = 1.0 / (raw_steps / walker.n_substeps)
+    return {
+        "benchmark": "learn",
+        "control_hz": control_hz,
+        "physics_dt_s": walker.physics.physics_dt_s,
+        "simulated_learning_s": timed.learning_time_s,
+        "learning_runs": timed.learning_runs,
+        "wall_s": wall,
+        "learning_real_time_factor": loop_rtf,
+        "agent_updates_per_s_in_loop": steps / wall,
+        "agent_updates_per_s_alone": agent_rate,
+        "agent_us_per_update": 1e6 / agent_rate,
+        "physics_us_per_control_step": 1e6 * per_step_physics,
+        "raw_mj_step_per_s": raw_steps,
+        "raw_real_time_factor": raw_rtf,
+        "ratio": loop_rtf / raw_rtf,
+        "target_ratio": 0.9,
+        "pinned_cpu": cpu,
+        "machine": machine_info(),
+    }
+
+
+def describe_learn(r: dict[str, Any]) -> str:
+    """Human summary of :func:`bench_learn`."""
+    return "\n".join(
+        [
+            f"learning loop at {r['control_hz']:g} Hz  {r['learning_real_time_factor']:.1f}x real time "
+            f"({r['simulated_learning_s'] / 60:.1f} sim min, {r['learning_runs']} runs, "
+            f"{r['wall_s']:.1f} s wall)",
+            f"agent updates          {r['agent_updates_per_s_in_loop']:,.0f}/s in the loop; alone "
+            f"{r['agent_us_per_update']:.1f} us each (physics {r['physics_us_per_control_step']:.0f} us per "
+            "control step)",
+            f"raw mj_step            {r['raw_mj_step_per_s']:,.0f} steps/s ({r['raw_real_time_factor']:.1f}x "
+            "real time)",
+            f"ratio                  {r['ratio']:.1%} of raw physics (target >= 90%)",
+            f"machine                {r['machine']['cpu']}, one core",
+        ]
+    )

@@ -42,6 +42,19 @@ def _positive_float(name: str) -> Callable[[str], float]:
     return parse
 
 
+def _nonneg_int(name: str) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if value < 0:
+            raise argparse.ArgumentTypeError(f"{name} must be >= 0, got {text}")
+        return value
+
+    return parse
+
+
 def _terrain(text: str):
     from metawalker.robot.terrain import parse_terrain
 
@@ -74,9 +87,12 @@ def _load_controller(name: str, walker_limit: float):
         return PDController(torque_limit_nm=walker_limit), {}
     path = Path(name)
     if path.suffix == ".npz" or path.exists():
-        from metawalker.learning.policyfile import load_policy
+        from metawalker.learning.policyfile import PolicyFileError, load_policy
 
-        policy = load_policy(path)
+        try:
+            policy = load_policy(path)
+        except PolicyFileError as exc:
+            raise UsageError(f"metawalker simulate: {exc}") from None
         return policy.greedy_controller(), policy.walker_settings()
     raise UsageError(
         f"metawalker simulate: unknown controller {name!r}: use 'pd' or the path of a "
@@ -90,10 +106,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from metawalker.sim.walker import Walker
 
     controller, settings = _load_controller(args.controller, 8.0)
+    from metawalker.robot.mjcf import SimOptions
+
     control_hz = args.control_hz or settings.get("control_hz") or None
     kwargs: dict[str, Any] = {"timeout_s": args.duration}
     if control_hz:
         kwargs["control_hz"] = control_hz
+    physics_dt = args.physics_dt or settings.get("physics_dt_s")
+    if physics_dt:
+        kwargs["physics"] = SimOptions(physics_dt_s=physics_dt)
     try:
         walker = Walker(terrain=args.terrain, **kwargs)
     except ValueError as exc:
@@ -149,6 +170,98 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- learn
+def cmd_learn(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from metawalker.configtools import ConfigError
+    from metawalker.learning.policyfile import PolicyFileError, load_policy
+    from metawalker.learning.runs import RunConfig, learn
+
+    fields: dict[str, Any] = {
+        "problem": args.problem,
+        "seed": args.seed,
+        "minutes": args.minutes,
+        "terrain": args.terrain.spec(),
+    }
+    initial, origin, t0, runs0 = None, None, 0.0, 0
+    if args.from_file:
+        try:
+            policy = load_policy(args.from_file)
+        except PolicyFileError as exc:
+            raise UsageError(f"metawalker learn: {exc}") from None
+        base = RunConfig.from_dict(policy.config, "policy.config")
+        initial = policy.weights
+        t0 = float(policy.metadata.get("learning_time_s", 0.0))
+        runs0 = int(policy.metadata.get("learning_runs", 0))
+        origin = {
+            "policy": str(args.from_file),
+            "checksum": policy.metadata["checksum"],
+            "learning_time_s": t0,
+        }
+        data = base.to_dict() | fields
+    else:
+        data = fields
+    for key, value in (("control_hz", args.control_hz), ("physics_dt_s", args.physics_dt)):
+        if value is not None:
+            data[key] = value
+    try:
+        config = RunConfig.from_dict(data, "learn")
+    except ConfigError as exc:
+        raise UsageError(f"metawalker learn: {exc}") from None
+    out = Path(args.out) if args.out else Path("runs") / f"{config.problem}-seed{config.seed}"
+    bar = tqdm(
+        total=round(config.minutes, 3),
+        unit="min",
+        desc=f"{config.problem} seed {config.seed}",
+        disable=args.json or args.quiet,
+        bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} sim min [{elapsed}<{remaining}{postfix}]",
+    )
+    start = t0 / 60.0
+
+    def progress(minutes: float, test: Any) -> None:
+        if test is not None:
+            cot = "-" if test.cost_of_transport is None else f"{test.cost_of_transport:.3f}"
+            bar.set_postfix_str(
+                f"test: {test.footsteps} steps, {test.hip_speed_mps:.2f} m/s, CoT {cot}", refresh=False
+            )
+        bar.update(min(round(minutes - start, 3), bar.total) - bar.n)
+
+    result = learn(
+        config,
+        initial_weights=initial,
+        initial_learning_time_s=t0,
+        initial_learning_runs=runs0,
+        out_dir=out,
+        progress=progress,
+        origin=origin,
+    )
+    bar.close()
+    summary = dict(result.summary, out=str(out))
+
+    def human(r: dict[str, Any]) -> str:
+        f = r["final"]
+        cot = "n/a" if f["cost_of_transport"] is None else f"{f['cost_of_transport']:.3f}"
+        walk = "never" if r["first_walk_minutes"] is None else f"{r['first_walk_minutes']:.1f} min"
+        return "\n".join(
+            [
+                f"{r['problem']} seed {r['seed']} on {r['terrain']}: {r['learning_time_min']:.1f} simulated "
+                f"minutes, {r['learning_runs']} learning runs, {r['test_runs']} test runs"
+                + (" (interrupted)" if r["interrupted"] else ""),
+                f"  first 16-footstep test run  {walk}",
+                f"  final test run              {f['footsteps']} footsteps, {f['hip_speed_mps']:.3f} m/s, "
+                f"CoT {cot}, ended by {f['ended_by']}",
+                f"  speed                       {r['real_time_factor']:.0f}x real time "
+                f"({r['wall_time_s']:.1f} s wall)",
+                f"  written to                  {r['out']}/ "
+                "(config.json, curve.csv, policy.npz, summary.json)",
+            ]
+        )
+
+    _emit(summary, args.json, human)
+    return 130 if result.summary["interrupted"] else 0
+
+
 # --------------------------------------------------------------------------- model
 def cmd_model(args: argparse.Namespace) -> int:
     from metawalker.robot.mjcf import SimOptions, build_mjcf
@@ -179,20 +292,14 @@ def cmd_model(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from metawalker import benchmarks
 
-    result = benchmarks.bench_sim(seconds=args.seconds, **_hz(args))
-
-    def human(r: dict[str, Any]) -> str:
-        return "\n".join(
-            [
-                f"raw mj_step          {r['raw_mj_step_per_s']:,.0f} steps/s "
-                f"({r['raw_real_time_factor']:.1f}x real time at {r['physics_dt_s'] * 1e3:g} ms)",
-                f"PD walk at {r['control_hz']:g} Hz    {r['pd_walk_real_time_factor']:.1f}x real time",
-                f"ratio                {r['ratio']:.1%} of raw physics (target >= 90%)",
-                f"machine              {r['machine']['cpu']}, one core",
-            ]
-        )
-
-    _emit(result, args.json, human)
+    if args.what == "learn":
+        seconds = args.seconds if args.seconds is not None else 600.0
+        result = benchmarks.bench_learn(seconds=seconds, **_hz(args))
+        _emit(result, args.json, benchmarks.describe_learn)
+    else:
+        seconds = args.seconds if args.seconds is not None else 20.0
+        result = benchmarks.bench_sim(seconds=seconds, **_hz(args))
+        _emit(result, args.json, benchmarks.describe_sim)
     if args.out:
         Path(args.out).write_text(json.dumps(result, indent=2, default=_json_default) + "\n")
     return 0
@@ -203,6 +310,28 @@ def _hz(args: argparse.Namespace) -> dict[str, float]:
 
 
 # --------------------------------------------------------------------------- parser
+def _walker_args(parser: argparse.ArgumentParser, default_from: str) -> None:
+    """The floor, control rate and physics step options shared by the commands that simulate."""
+    parser.add_argument(
+        "--terrain",
+        type=_terrain,
+        default="flat",
+        help="flat | tiles:H_CM[:SEED] | ramp:DEG[:START_M] (default flat)",
+    )
+    parser.add_argument(
+        "--control-hz",
+        type=_positive_float("control rate"),
+        default=None,
+        help=f"control rate in Hz (default: {default_from} 25)",
+    )
+    parser.add_argument(
+        "--physics-dt",
+        type=_positive_float("physics step"),
+        default=None,
+        help=f"physics step in s, must divide the control step (default: {default_from} 0.001)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``metawalker`` command."""
     p = _Parser(prog="metawalker", description="Learning to control the Meta passive dynamic walker.")
@@ -214,18 +343,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--duration", type=_positive_float("duration"), default=60.0, help="simulated seconds (default 60)"
     )
-    s.add_argument(
-        "--terrain",
-        type=_terrain,
-        default="flat",
-        help="flat | tiles:H_CM[:SEED] | ramp:DEG[:START_M] (default flat)",
-    )
-    s.add_argument(
-        "--control-hz",
-        type=_positive_float("control rate"),
-        default=None,
-        help="control rate in Hz (default: the policy's, else 25)",
-    )
+    _walker_args(s, "the policy's, else")
     s.add_argument(
         "--max-footsteps", type=int, default=None, help="stop after this many footsteps (default: no limit)"
     )
@@ -233,6 +351,33 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--fps", type=_positive_float("fps"), default=25.0, help="GIF frame rate")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=cmd_simulate)
+
+    lp = sub.add_parser("learn", help="learn a controller with Watkins' Q(lambda)")
+    lp.add_argument(
+        "--problem",
+        default="walk",
+        choices=["walk", "cot", "speed", "speed_cot"],
+        help="optimization problem (reward scheme), default walk",
+    )
+    lp.add_argument("--seed", type=_nonneg_int("seed"), default=0, help="random seed (default 0)")
+    lp.add_argument(
+        "--minutes",
+        type=_positive_float("minutes"),
+        default=60.0,
+        help="simulated minutes of learning (default 60)",
+    )
+    _walker_args(lp, "the --from policy's, else")
+    lp.add_argument(
+        "--from",
+        dest="from_file",
+        metavar="FILE",
+        default=None,
+        help="continue learning from this policy file",
+    )
+    lp.add_argument("--out", metavar="DIR", default=None, help="output folder (default runs/PROBLEM-seedN)")
+    lp.add_argument("--quiet", action="store_true", help="no progress bar")
+    lp.add_argument("--json", action="store_true", help="print the summary as JSON")
+    lp.set_defaults(func=cmd_learn)
 
     m = sub.add_parser("model", help="write the MJCF model (opens in MuJoCo's viewer)")
     m.add_argument("--xml", required=True, metavar="FILE", help="output file, or - for stdout")
@@ -254,12 +399,16 @@ def build_parser() -> argparse.ArgumentParser:
     m.set_defaults(func=cmd_model)
 
     b = sub.add_parser("bench", help="throughput benchmarks, one core")
-    b.add_argument("what", choices=["sim"], help="sim: PD walk vs raw mj_step")
+    b.add_argument(
+        "what",
+        choices=["sim", "learn"],
+        help="sim: PD walk vs raw mj_step; learn: the learning loop vs raw mj_step",
+    )
     b.add_argument(
         "--seconds",
         type=_positive_float("seconds"),
-        default=20.0,
-        help="simulated seconds per measurement (default 20)",
+        default=None,
+        help="simulated seconds measured (default: sim 20, learn 600)",
     )
     b.add_argument("--control-hz", type=_positive_float("control rate"), default=None)
     b.add_argument("--out", default=None, help="also write the JSON result to this file")

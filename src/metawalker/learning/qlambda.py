@@ -1,0 +1,371 @@
+"""Watkins' Q(lambda) on a tile-coded, linear Q function.
+
+The learner of the paper (section III-C/D), as in Sutton and Barto's linear
+gradient-descent Watkins' Q(lambda) with replacing traces:
+
+* ``delta = r + gamma * max_a' Q(s', a') - Q(s, a)`` after every transition;
+  every weight in the eligibility trace moves by ``alpha * delta * e``, so
+  Q(s, a) itself (the average of its tiles) moves by ``alpha * delta``, as in the
+  paper's equation (2);
+* the weights of (s, a) get trace 1 (**replacing** traces, *[choice]*: with
+  consecutive control steps sharing most tiles, accumulating traces would grow
+  to about 1 / (1 - gamma lambda) = 12.5 and multiply the step size);
+* after a greedy action every trace decays by ``gamma * lambda``; after an
+  **exploratory** action (one whose Q is below the maximum) the trace is cut to
+  zero: this is what makes it Watkins' Q(lambda) and not "naive" Q(lambda);
+* traces below ``trace_threshold`` are dropped, so memory stays bounded.
+
+Exploration is epsilon-greedy; the caller passes epsilon for each step (the
+paper's ``0.05 * 0.9999 ** t``, t in simulated seconds of learning). Random
+numbers come from a seeded NumPy generator in blocks, so one seed gives one
+result, bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numba
+import numpy as np
+
+from metawalker.configtools import FieldError
+from metawalker.learning.tilecoding import TileCoder, all_features
+
+# Indices into the integer state vector ``ist`` of the compiled agent.
+I_NTRACE = 0  # entries in the trace
+I_ACTION = 1  # current action index
+I_RAND = 2  # next unused random number in the block
+I_LAST_EXPLORED = 3  # 1 if the action just chosen was exploratory
+I_SIZE = 4
+
+
+@dataclass(frozen=True)
+class LearnerParams:
+    """Parameters of Watkins' Q(lambda) and its exploration (the paper's values).
+
+    :param alpha: learning rate (0.25).
+    :param gamma: discount per control step (1.0).
+    :param lam: trace decay lambda (0.92).
+    :param epsilon: exploration rate at the start of learning (0.05).
+    :param epsilon_decay_per_s: epsilon is multiplied by this per simulated second
+        of learning (0.9999).
+    :param n_actions: number of discrete hip torques (60).
+    :param torque_limit_nm: the torques span [-limit, +limit] (8 N m).
+    :param trace_threshold: traces below this are dropped. *[choice]* 1e-3
+        (0.92^83: traces older than 83 greedy steps).
+    :param init_low: weights start uniform in [init_low, init_high] (0).
+    :param init_high: (1).
+    """
+
+    alpha: float = 0.25
+    gamma: float = 1.0
+    lam: float = 0.92
+    epsilon: float = 0.05
+    epsilon_decay_per_s: float = 0.9999
+    n_actions: int = 60
+    torque_limit_nm: float = 8.0
+    trace_threshold: float = 1e-3
+    init_low: float = 0.0
+    init_high: float = 1.0
+
+    def __post_init__(self) -> None:
+        checks = [
+            ("alpha", 0 < self.alpha <= 1, "in (0, 1]"),
+            ("gamma", 0 <= self.gamma <= 1, "in [0, 1]"),
+            ("lam", 0 <= self.lam <= 1, "in [0, 1]"),
+            ("epsilon", 0 <= self.epsilon <= 1, "in [0, 1]"),
+            ("epsilon_decay_per_s", 0 < self.epsilon_decay_per_s <= 1, "in (0, 1]"),
+            ("n_actions", self.n_actions >= 2, ">= 2"),
+            ("torque_limit_nm", self.torque_limit_nm > 0, "> 0"),
+            ("trace_threshold", 0 < self.trace_threshold < 1, "in (0, 1)"),
+            ("init_high", self.init_high >= self.init_low, ">= init_low"),
+        ]
+        for name, ok, what in checks:
+            if not ok:
+                raise FieldError(name, f"must be {what}, got {getattr(self, name)}")
+
+    def actions(self) -> np.ndarray:
+        """The discrete hip torques (N m), evenly spaced over [-limit, limit]."""
+        return np.linspace(-self.torque_limit_nm, self.torque_limit_nm, self.n_actions)
+
+    def epsilon_at(self, learning_time_s: float) -> float:
+        """Exploration rate after ``learning_time_s`` simulated seconds of learning."""
+        return self.epsilon * self.epsilon_decay_per_s**learning_time_s
+
+    def trace_capacity(self, n_tilings: int) -> int:
+        """Largest number of trace entries the threshold allows."""
+        decay = self.gamma * self.lam
+        if decay <= 0:
+            steps = 1
+        elif decay >= 1:
+            steps = 100_000
+        else:
+            steps = min(100_000, math.ceil(math.log(self.trace_threshold) / math.log(decay)) + 1)
+        return n_tilings * (steps + 2)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict."""
+        return asdict(self)
+
+
+@numba.njit(cache=True)
+def _q_all(w, feats, q):
+    n_actions, n_tilings = feats.shape
+    inv = 1.0 / n_tilings
+    for a in range(n_actions):
+        s = 0.0
+        for t in range(n_tilings):
+            s += w[feats[a, t]]
+        q[a] = s * inv
+
+
+@numba.njit(cache=True)
+def _q_one(w, feats_row):
+    s = 0.0
+    for t in range(feats_row.shape[0]):
+        s += w[feats_row[t]]
+    return s / feats_row.shape[0]
+
+
+@numba.njit(cache=True)
+def _argmax(q):
+    best = 0
+    for a in range(1, q.shape[0]):
+        if q[a] > q[best]:
+            best = a
+    return best
+
+
+@numba.njit(cache=True)
+def _choose(q, epsilon, rand, ist):
+    """Epsilon-greedy; consumes two random numbers; sets I_LAST_EXPLORED."""
+    k = ist[I_RAND]
+    u_explore, u_action = rand[k], rand[k + 1]
+    ist[I_RAND] = k + 2
+    best = _argmax(q)
+    a = best
+    if u_explore < epsilon:
+        a = min(int(u_action * q.shape[0]), q.shape[0] - 1)
+    ist[I_LAST_EXPLORED] = 1 if q[a] < q[best] else 0
+    return a
+
+
+@numba.njit(cache=True)
+def _clear_trace(trace_idx, slot_of, ist):
+    for k in range(ist[I_NTRACE]):
+        slot_of[trace_idx[k]] = -1
+    ist[I_NTRACE] = 0
+
+
+@numba.njit(cache=True)
+def _update(w, sa_feats, target, alpha, trace_idx, trace_e, slot_of, ist):
+    """Replace the trace of (s, a), then move every traced weight by alpha*delta*e."""
+    delta = target - _q_one(w, sa_feats)
+    n = ist[I_NTRACE]
+    for t in range(sa_feats.shape[0]):
+        f = sa_feats[t]
+        s = slot_of[f]
+        if s >= 0:
+            trace_e[s] = 1.0
+        else:
+            trace_idx[n] = f
+            trace_e[n] = 1.0
+            slot_of[f] = n
+            n += 1
+    ist[I_NTRACE] = n
+    step = alpha * delta
+    for k in range(n):
+        w[trace_idx[k]] += step * trace_e[k]
+    return delta
+
+
+@numba.njit(cache=True)
+def _decay_trace(decay, threshold, trace_idx, trace_e, slot_of, ist):
+    n = ist[I_NTRACE]
+    j = 0
+    for k in range(n):
+        e = trace_e[k] * decay
+        f = trace_idx[k]
+        if e >= threshold:
+            trace_idx[j] = f
+            trace_e[j] = e
+            slot_of[f] = j
+            j += 1
+        else:
+            slot_of[f] = -1
+    ist[I_NTRACE] = j
+
+
+@numba.njit(cache=True)
+def _step(
+    w,
+    state,
+    reward,
+    epsilon,
+    mode,
+    alpha,
+    gamma,
+    lam,
+    threshold,
+    lows,
+    inv_widths,
+    offsets,
+    tiles,
+    action_coords,
+    table_size,
+    feats,
+    sa_feats,
+    q,
+    trace_idx,
+    trace_e,
+    slot_of,
+    rand,
+    ist,
+):
+    """One transition. mode 0: continue (choose next action), 1: terminal,
+    2: truncated (bootstrap, then end), 3: begin an episode (no update)."""
+    if mode == 1:
+        _update(w, sa_feats, reward, alpha, trace_idx, trace_e, slot_of, ist)
+        _clear_trace(trace_idx, slot_of, ist)
+        return -1
+    all_features(state, lows, inv_widths, offsets, tiles, action_coords, table_size, feats)
+    _q_all(w, feats, q)
+    if mode == 2:
+        _update(w, sa_feats, reward + gamma * q[_argmax(q)], alpha, trace_idx, trace_e, slot_of, ist)
+        _clear_trace(trace_idx, slot_of, ist)
+        return -1
+    a = _choose(q, epsilon, rand, ist)
+    if mode == 0:
+        # Watkins: the target uses the greedy action's value; an exploratory next
+        # action cuts the trace after this update.
+        _update(w, sa_feats, reward + gamma * q[_argmax(q)], alpha, trace_idx, trace_e, slot_of, ist)
+        if ist[I_LAST_EXPLORED] == 1:
+            _clear_trace(trace_idx, slot_of, ist)
+        else:
+            _decay_trace(gamma * lam, threshold, trace_idx, trace_e, slot_of, ist)
+    for t in range(sa_feats.shape[0]):
+        sa_feats[t] = feats[a, t]
+    ist[I_ACTION] = a
+    return a
+
+
+@numba.njit(cache=True)
+def _greedy(w, state, lows, inv_widths, offsets, tiles, action_coords, table_size, feats, q):
+    all_features(state, lows, inv_widths, offsets, tiles, action_coords, table_size, feats)
+    _q_all(w, feats, q)
+    return _argmax(q)
+
+
+RAND_BLOCK = 4096
+
+
+class QLambdaAgent:
+    """Watkins' Q(lambda) with a tile-coded Q, driven one transition at a time.
+
+    :param coder: the tile coder (defines the features and the actions).
+    :param params: learning parameters.
+    :param seed: seed of the initial weights and of exploration.
+    :param weights: start from these weights instead of random ones (e.g. a
+        loaded policy); copied.
+    """
+
+    def __init__(
+        self, coder: TileCoder, params: LearnerParams, seed: int, weights: np.ndarray | None = None
+    ) -> None:
+        self.coder = coder
+        self.params = params
+        size = coder.config.table_size
+        self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(seed), 0xA6E7])))
+        if weights is None:
+            self.weights = self._rng.uniform(params.init_low, params.init_high, size)
+        else:
+            if weights.shape != (size,):
+                raise ValueError(f"weights must have shape ({size},), got {weights.shape}")
+            self.weights = np.array(weights, dtype=np.float64)
+        n_actions, n_tilings = len(coder.actions), coder.n_tilings
+        self.torques = coder.actions.copy()
+        self._feats = np.zeros((n_actions, n_tilings), dtype=np.int64)
+        self._sa = np.zeros(n_tilings, dtype=np.int64)
+        self._q = np.zeros(n_actions)
+        cap = params.trace_capacity(n_tilings)
+        self._trace_idx = np.zeros(cap, dtype=np.int64)
+        self._trace_e = np.zeros(cap)
+        self._slot_of = np.full(size, -1, dtype=np.int64)
+        self._ist = np.zeros(I_SIZE, dtype=np.int64)
+        self._rand = self._rng.random(RAND_BLOCK)
+        self._fixed = (
+            params.alpha,
+            params.gamma,
+            params.lam,
+            params.trace_threshold,
+            coder.lows,
+            coder.inv_widths,
+            coder.offsets,
+            coder.tiles,
+            coder.action_coords,
+            size,
+        )
+
+    def _call(self, state: np.ndarray, reward: float, epsilon: float, mode: int) -> int:
+        if self._ist[I_RAND] + 2 > RAND_BLOCK:
+            self._rand = self._rng.random(RAND_BLOCK)
+            self._ist[I_RAND] = 0
+        return _step(
+            self.weights,
+            state,
+            reward,
+            epsilon,
+            mode,
+            *self._fixed,
+            self._feats,
+            self._sa,
+            self._q,
+            self._trace_idx,
+            self._trace_e,
+            self._slot_of,
+            self._rand,
+            self._ist,
+        )
+
+    def begin(self, state: np.ndarray, epsilon: float) -> int:
+        """Start an episode in ``state``: returns the first action index."""
+        _clear_trace(self._trace_idx, self._slot_of, self._ist)
+        return self._call(state, 0.0, epsilon, 3)
+
+    def step(self, reward: float, state: np.ndarray, epsilon: float) -> int:
+        """Learn from (s, a, reward, state) and return the next action index."""
+        return self._call(state, reward, epsilon, 0)
+
+    def end(self, reward: float, state: np.ndarray, terminal: bool) -> None:
+        """Learn from the episode's last transition; ``terminal`` False bootstraps."""
+        self._call(state, reward, 0.0, 1 if terminal else 2)
+
+    def abort(self) -> None:
+        """End an episode without learning from its last transition."""
+        _clear_trace(self._trace_idx, self._slot_of, self._ist)
+
+    def greedy(self, state: np.ndarray) -> int:
+        """The greedy action index for ``state`` (no learning, no exploration)."""
+        return _greedy(self.weights, state, *self._fixed[4:], self._feats, self._q)
+
+    @property
+    def last_action_explored(self) -> bool:
+        """Whether the last chosen action was exploratory."""
+        return bool(self._ist[I_LAST_EXPLORED])
+
+    @property
+    def trace_length(self) -> int:
+        """Number of weights with a non-zero eligibility trace."""
+        return int(self._ist[I_NTRACE])
+
+    def trace(self) -> dict[int, float]:
+        """The eligibility trace as {weight index: trace} (for tests and inspection)."""
+        n = self.trace_length
+        return {int(i): float(e) for i, e in zip(self._trace_idx[:n], self._trace_e[:n], strict=True)}
+
+    def q_values(self, state: np.ndarray) -> np.ndarray:
+        """Q(state, a) for all actions (a copy)."""
+        self.greedy(state)
+        return self._q.copy()

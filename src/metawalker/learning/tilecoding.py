@@ -1,0 +1,232 @@
+"""CMAC tile coding over the joint (state, action) space, hashed into a fixed table.
+
+The approximator of the paper (section III-C): ``n`` tilings, each a grid over
+the 6-D stance/swing state and the hip torque, displaced from one another;
+Q(s, a) is the **average** of the ``n`` weights that (s, a) falls into.
+
+* Tile widths: each dimension's *range of occurrence* split into a number of
+  tiles; an input outside its range is clipped to the range, so extreme
+  states share the edge tiles.
+* Displacement: tiling ``t`` is shifted in dimension ``i`` by
+  ``((t * k_i) mod n + u_ti) / n`` tile widths, with ``k_i`` coprime with ``n``
+  (Sutton's asymmetric displacement, with odd factors 1, 3, 7, 9, ... so that
+  every dimension gets ``n`` distinct shifts) and ``u_ti`` uniform in [0, 1)
+  from the seed (the random component).
+* Hashing: the integer tile coordinates and the tiling index are mixed
+  (SplitMix64) into an index of a fixed-size weight table.
+
+Evaluating Q for all actions of a state is one compiled call that also returns
+the weight indices of every action, so the learner never hashes twice.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numba
+import numpy as np
+
+from metawalker.configtools import FieldError
+
+STATE_NAMES = (
+    "stance_thigh_angle",
+    "stance_thigh_rate",
+    "swing_thigh_angle",
+    "swing_thigh_rate",
+    "swing_shank_angle",
+    "swing_shank_rate",
+)
+"""The six state dimensions, in the Walker's stance/swing order (rad, rad/s)."""
+
+DEFAULT_STATE_RANGES = (
+    (-0.4, 0.4),
+    (0.0, 2.0),
+    (-0.6, 0.5),
+    (-6.0, 2.5),
+    (-0.6, 1.2),
+    (-9.0, 8.0),
+)
+"""Range of occurrence of each state dimension during walking (rad, rad/s).
+
+Measured on Meta's PD gaits (Kp 10-20, reference 0.5-0.6 rad) after the first
+5 s: stance thigh -0.35..0.32 rad, 0.41..1.54 rad/s; swing thigh -0.49..0.36
+rad, -5.55..1.84 rad/s; swing shank -0.45..1.11 rad, -8.6..7.5 rad/s; padded
+by about 10 % and widened to include slow and standing states.
+"""
+
+
+@dataclass(frozen=True)
+class TileCodingConfig:
+    """Shape of the tile coder.
+
+    :param n_tilings: number of tilings (the paper: 10).
+    :param state_ranges: (low, high) per state dimension (rad, rad/s).
+    :param state_tiles: tiles per state dimension over its range.
+    :param action_tiles: tiles over the torque range.
+    :param table_size: number of weights (hash table size).
+    """
+
+    n_tilings: int = 10
+    state_ranges: tuple[tuple[float, float], ...] = DEFAULT_STATE_RANGES
+    state_tiles: tuple[int, ...] = (5, 5, 5, 5, 5, 5)
+    action_tiles: int = 6
+    table_size: int = 2**20
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.n_tilings <= 64:
+            raise FieldError("n_tilings", f"must be in 1..64, got {self.n_tilings}")
+        if len(self.state_ranges) != len(STATE_NAMES):
+            raise FieldError("state_ranges", f"needs {len(STATE_NAMES)} (low, high) pairs")
+        if len(self.state_tiles) != len(STATE_NAMES):
+            raise FieldError("state_tiles", f"needs {len(STATE_NAMES)} tile counts")
+        for i, (name, (lo, hi)) in enumerate(zip(STATE_NAMES, self.state_ranges, strict=True)):
+            if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
+                raise FieldError(f"state_ranges[{i}]", f"({name}) needs high > low, got {(lo, hi)}")
+        for i, n in enumerate(self.state_tiles):
+            if int(n) < 1:
+                raise FieldError(f"state_tiles[{i}]", f"must be >= 1, got {n}")
+        if self.action_tiles < 1:
+            raise FieldError("action_tiles", f"must be >= 1, got {self.action_tiles}")
+        if not 1024 <= self.table_size <= 2**28:
+            raise FieldError("table_size", f"must be in [1024, 2^28], got {self.table_size}")
+
+    @property
+    def cells_per_tiling(self) -> int:
+        """Number of cells of one tiling over the state and action ranges."""
+        return int(np.prod(self.state_tiles)) * self.action_tiles
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict."""
+        d = asdict(self)
+        d["state_ranges"] = [list(r) for r in self.state_ranges]
+        d["state_tiles"] = list(self.state_tiles)
+        return d
+
+
+@dataclass
+class TileCoder:
+    """A seeded tile coder for (stance/swing state, one of ``actions``).
+
+    :param config: the shape.
+    :param actions: the discrete hip torques (N m), evenly spaced.
+    :param seed: seed of the random part of the displacements.
+    """
+
+    config: TileCodingConfig
+    actions: np.ndarray
+    seed: int
+    lows: np.ndarray = field(init=False)
+    inv_widths: np.ndarray = field(init=False)
+    offsets: np.ndarray = field(init=False)
+    tiles: np.ndarray = field(init=False)
+    action_coords: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        c = self.config
+        self.actions = np.ascontiguousarray(self.actions, dtype=np.float64)
+        lo = np.array([r[0] for r in c.state_ranges] + [self.actions.min()], dtype=np.float64)
+        hi = np.array([r[1] for r in c.state_ranges] + [self.actions.max()], dtype=np.float64)
+        tiles = np.array([*c.state_tiles, c.action_tiles], dtype=np.int64)
+        span = np.where(hi > lo, hi - lo, 1.0)
+        self.lows = lo
+        self.tiles = tiles
+        self.inv_widths = tiles / span
+        n, dims = c.n_tilings, len(tiles)
+        rng = np.random.default_rng(np.random.SeedSequence([int(self.seed), 0x7C0DE]))
+        jitter = rng.random((n, dims))
+        k = np.array([f for f in range(1, 4 * dims * n, 2) if np.gcd(f, n) == 1][:dims])
+        t = np.arange(n)[:, None]
+        self.offsets = ((t * k[None, :]) % n + jitter) / n  # in tile widths, in [0, 1)
+        self.action_coords = action_tile_coords(
+            self.actions, lo[-1], self.inv_widths[-1], self.offsets[:, -1], int(tiles[-1])
+        )
+
+    @property
+    def n_tilings(self) -> int:
+        """Number of tilings."""
+        return self.config.n_tilings
+
+    def features(self, state: np.ndarray, action: int) -> np.ndarray:
+        """Weight indices of (state, action index), one per tiling."""
+        return self.all_features(state)[action].copy()
+
+    def all_features(self, state: np.ndarray) -> np.ndarray:
+        """Weight indices for every action of ``state``: shape (n_actions, n_tilings)."""
+        out = np.empty((len(self.actions), self.n_tilings), dtype=np.int64)
+        all_features(
+            np.ascontiguousarray(state, dtype=np.float64),
+            self.lows,
+            self.inv_widths,
+            self.offsets,
+            self.tiles,
+            self.action_coords,
+            self.config.table_size,
+            out,
+        )
+        return out
+
+    def q_values(self, weights: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Q(state, a) for every action: the average of each action's tile weights."""
+        feats = self.all_features(state)
+        return weights[feats].mean(axis=1)
+
+
+def action_tile_coords(
+    actions: np.ndarray, low: float, inv_width: float, offsets: np.ndarray, n_tiles: int
+) -> np.ndarray:
+    """Tile coordinate of every action in every tiling: shape (n_tilings, n_actions)."""
+    u = (actions[None, :] - low) * inv_width
+    u = np.clip(u, 0.0, n_tiles - 1e-9)
+    return np.floor(u + offsets[:, None]).astype(np.int64)
+
+
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+
+
+@numba.njit(cache=True, inline="always")
+def _mix(h):
+    h = (h ^ (h >> np.uint64(30))) * _M1
+    h = (h ^ (h >> np.uint64(27))) * _M2
+    return h ^ (h >> np.uint64(31))
+
+
+@numba.njit(cache=True)
+def all_features(state, lows, inv_widths, offsets, tiles, action_coords, table_size, out):
+    """Fill ``out[a, t]`` with the weight index of (state, action a) in tiling t."""
+    n_tilings = offsets.shape[0]
+    n_state = state.shape[0]
+    n_actions = action_coords.shape[1]
+    size = np.uint64(table_size)
+    for t in range(n_tilings):
+        h = np.uint64(t + 1) * _GOLDEN
+        for i in range(n_state):
+            u = (state[i] - lows[i]) * inv_widths[i]
+            top = tiles[i] - 1e-9
+            if u < 0.0:
+                u = 0.0
+            elif u > top:
+                u = top
+            c = np.int64(np.floor(u + offsets[t, i]))
+            h = _mix(h ^ (np.uint64(c + 1) + _GOLDEN * np.uint64(i + 1)))
+        last = np.int64(-1)
+        idx = np.int64(0)
+        for a in range(n_actions):
+            c = action_coords[t, a]
+            if c != last:
+                idx = np.int64(_mix(h ^ (np.uint64(c + 7) * _GOLDEN)) % size)
+                last = c
+            out[a, t] = idx
+
+
+def coder_to_arrays(coder: TileCoder) -> dict[str, np.ndarray]:
+    """The arrays that define ``coder`` (for policy files)."""
+    return {
+        "coder_lows": coder.lows,
+        "coder_inv_widths": coder.inv_widths,
+        "coder_offsets": coder.offsets,
+        "coder_tiles": coder.tiles,
+        "actions": coder.actions,
+    }

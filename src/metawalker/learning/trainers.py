@@ -1,0 +1,97 @@
+"""The trainer: reward schemes of the paper's optimization problems (section III-E..H).
+
+The trainer is separate from the learner (the paper's Fig. 3): it turns each
+control step's events and measures into a reward. A scheme is data: the five
+constants below, one table for all problems (SPEC section 5).
+
+=============  ==================  =============  ==========  ===================
+problem        footstep            motor work     time        hip moves backward
+=============  ==================  =============  ==========  ===================
+walk           +WALK per footstep  -              -           -333 per s
+cot            +200 per m          -8.3 per J     -           -333 per s
+speed          +150 per m          -              -56 per s   -333 per s
+speed_cot      +350 per m          -8.3 per J     -56 per s   -333 per s
+=============  ==================  =============  ==========  ===================
+
+"per m" is paid at each counted footstep in proportion to its length (the
+forward distance between the feet at heel strike); "per J" in proportion to the
+motor work in the control step; "per s" in proportion to the control step's
+length; "hip moves backward" for every control step in which the hip ends up
+behind where it started.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from metawalker.sim.walker import StepResult
+
+WALK_FOOTSTEP_REWARD = 10.0
+"""Reward per footstep of the walk problem. *[choice]*: the paper gives none; see
+``docs/learner.md`` for the measurement behind this value."""
+
+BACKWARD_PENALTY_PER_S = -333.0
+"""Penalty per second while the hip moves backward (all problems)."""
+
+PROBLEMS = ("walk", "cot", "speed", "speed_cot")
+"""The optimization problems, by name."""
+
+
+@dataclass(frozen=True)
+class RewardScheme:
+    """Reward constants of one optimization problem.
+
+    :param name: problem name.
+    :param per_footstep: reward per counted footstep.
+    :param per_meter: reward per metre of footstep length (paid at the footstep).
+    :param per_joule: reward per joule of motor work.
+    :param per_second: reward per second of time.
+    :param backward_per_second: reward per second in which the hip moves backward.
+    """
+
+    name: str
+    per_footstep: float = 0.0
+    per_meter: float = 0.0
+    per_joule: float = 0.0
+    per_second: float = 0.0
+    backward_per_second: float = BACKWARD_PENALTY_PER_S
+
+    def parts(self, step: StepResult, dt_s: float) -> dict[str, float]:
+        """The reward of one control step split into its parts (for logging)."""
+        return {
+            "footstep": self.per_footstep * step.footsteps + self.per_meter * step.step_length_m,
+            "work": self.per_joule * step.work_j,
+            "time": self.per_second * dt_s,
+            "backward": self.backward_per_second * dt_s if step.hip_dx_m < 0.0 else 0.0,
+        }
+
+    def reward(self, step: StepResult, dt_s: float) -> float:
+        """The reward of one control step (the sum of :meth:`parts`)."""
+        r = (
+            self.per_footstep * step.footsteps
+            + self.per_meter * step.step_length_m
+            + self.per_joule * step.work_j
+            + self.per_second * dt_s
+        )
+        if step.hip_dx_m < 0.0:
+            r += self.backward_per_second * dt_s
+        return r
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict."""
+        return asdict(self)
+
+
+def reward_scheme(problem: str, walk_footstep_reward: float = WALK_FOOTSTEP_REWARD) -> RewardScheme:
+    """The reward scheme of ``problem`` (``walk``, ``cot``, ``speed`` or ``speed_cot``)."""
+    schemes = {
+        "walk": RewardScheme("walk", per_footstep=walk_footstep_reward),
+        "cot": RewardScheme("cot", per_meter=200.0, per_joule=-8.3),
+        "speed": RewardScheme("speed", per_meter=150.0, per_second=-56.0),
+        "speed_cot": RewardScheme("speed_cot", per_meter=350.0, per_joule=-8.3, per_second=-56.0),
+    }
+    try:
+        return schemes[problem]
+    except KeyError:
+        raise ValueError(f"unknown problem {problem!r}: choose one of {', '.join(PROBLEMS)}") from None

@@ -1,0 +1,150 @@
+"""Learning runs on the real walker: end to end, determinism, symmetry, interruption, resuming."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from metawalker.configtools import ConfigError
+from metawalker.control.pd import PDController
+from metawalker.learning.policyfile import load_policy
+from metawalker.learning.runs import RunConfig, learn
+from metawalker.sim.episode import run_controller
+from metawalker.sim.walker import InitialCondition, Walker
+
+FAST_SEED = 9  # walks after about 2 simulated minutes at the default settings
+
+
+def test_a_short_learning_run_reaches_a_16_footstep_test_run(tmp_path: Path) -> None:
+    result = learn(RunConfig(problem="walk", seed=FAST_SEED, minutes=4.0), out_dir=tmp_path)
+    s = result.summary
+    assert s["first_walk_minutes"] is not None and s["first_walk_minutes"] <= 4.1
+    assert max(r.footsteps for r in result.curve) == 16
+    for name in ("config.json", "curve.csv", "policy.npz", "summary.json"):
+        assert (tmp_path / name).is_file()
+    assert (
+        json.loads((tmp_path / "summary.json").read_text())["first_walk_minutes"] == s["first_walk_minutes"]
+    )
+    # Test runs every 20 learning runs; learning time only counts learning runs.
+    runs = [r.learning_runs for r in result.curve]
+    assert runs[:-1] == list(range(20, 20 * len(runs[:-1]) + 1, 20))
+    times = [r.learning_time_min for r in result.curve]
+    assert times == sorted(times) and times[-1] == pytest.approx(result.learning_time_s / 60)
+
+
+def test_the_learned_policy_walks_when_loaded(tmp_path: Path) -> None:
+    result = learn(RunConfig(problem="walk", seed=FAST_SEED, minutes=4.0), out_dir=tmp_path)
+    policy = load_policy(tmp_path / "policy.npz")
+    np.testing.assert_array_equal(policy.weights, result.agent.weights)
+    walker = Walker(timeout_s=20.0)
+    summary = run_controller(walker, policy.greedy_controller(), max_footsteps=16)
+    assert summary.footsteps == result.curve[-1].footsteps
+    # The loaded controller chooses exactly the learner's greedy actions.
+    obs = walker.reset()
+    controller = policy.greedy_controller()
+    for _ in range(50):
+        assert controller.torque(obs) == result.agent.torques[result.agent.greedy(obs)]
+        if walker.step_symmetric(controller.torque(obs)).event:
+            break
+
+
+def test_same_seed_gives_a_bit_identical_curve_and_policy(tmp_path: Path) -> None:
+    config = RunConfig(problem="cot", seed=3, minutes=1.5)
+    learn(config, out_dir=tmp_path / "a")
+    learn(config, out_dir=tmp_path / "b")
+    assert (tmp_path / "a/curve.csv").read_bytes() == (tmp_path / "b/curve.csv").read_bytes()
+    assert (tmp_path / "a/policy.npz").read_bytes() == (tmp_path / "b/policy.npz").read_bytes()
+    other = learn(RunConfig(problem="cot", seed=4, minutes=1.5))
+    assert not np.array_equal(other.agent.weights, load_policy(tmp_path / "a/policy.npz").weights)
+
+
+def test_mirrored_state_gives_the_negated_motor_torque() -> None:
+    """With the right leg standing, the same stance/swing state and torque drive the motor negated."""
+    left = Walker(timeout_s=5.0)
+    right = Walker(timeout_s=5.0)
+    obs_l = left.reset(InitialCondition(stance="L")).copy()
+    obs_r = right.reset(InitialCondition(stance="R")).copy()
+    np.testing.assert_allclose(obs_l, obs_r, atol=1e-12)
+    assert not left.mirrored and right.mirrored
+    left.step_symmetric(5.0)
+    right.step_symmetric(5.0)
+    assert left.data.ctrl[0] == 5.0 and right.data.ctrl[0] == -5.0
+    # And the two walks are mirror images: same hip path, legs swapped.
+    a = run_controller(Walker(timeout_s=10.0), PDController(), initial=InitialCondition(stance="L"))
+    b = run_controller(Walker(timeout_s=10.0), PDController(), initial=InitialCondition(stance="R"))
+    assert a.footsteps == b.footsteps
+    assert a.distance_m == pytest.approx(b.distance_m, rel=1e-6)
+
+
+def test_every_problem_learns_without_error() -> None:
+    for problem in ("walk", "cot", "speed", "speed_cot"):
+        result = learn(RunConfig(problem=problem, seed=1, minutes=0.5))
+        assert result.summary["problem"] == problem
+        assert result.learning_runs >= 1 and result.curve
+
+
+def test_ctrl_c_stops_cleanly_and_keeps_what_was_learned(tmp_path: Path) -> None:
+    calls = []
+
+    def progress(minutes: float, test: object) -> None:
+        calls.append(minutes)
+        if len(calls) == 30:
+            raise KeyboardInterrupt
+
+    result = learn(RunConfig(seed=2, minutes=30.0), out_dir=tmp_path, progress=progress)
+    assert result.summary["interrupted"] is True
+    assert result.learning_runs == 30
+    assert load_policy(tmp_path / "policy.npz").metadata["learning_runs"] == 30
+    assert json.loads((tmp_path / "summary.json").read_text())["interrupted"] is True
+
+
+def test_learning_continues_from_a_policy_file(tmp_path: Path) -> None:
+    first = learn(RunConfig(seed=5, minutes=1.0), out_dir=tmp_path / "first")
+    policy = load_policy(tmp_path / "first/policy.npz")
+    config = RunConfig.from_dict(policy.config | {"minutes": 1.0, "seed": 6})
+    second = learn(
+        config,
+        initial_weights=policy.weights,
+        initial_learning_time_s=policy.metadata["learning_time_s"],
+        initial_learning_runs=policy.metadata["learning_runs"],
+    )
+    assert second.learning_time_s == pytest.approx(first.learning_time_s + 60.0, abs=25.0)
+    assert second.learning_runs > first.learning_runs
+    # Exploration carried on decaying from where the first session stopped.
+    assert second.curve[0].epsilon < first.curve[0].epsilon
+
+
+def test_terrain_changes_take_effect_without_telling_the_learner() -> None:
+    config = RunConfig.from_dict(
+        {
+            "seed": 1,
+            "minutes": 1.0,
+            "test_every": 5,
+            "terrain_changes": [{"at_minutes": 0.5, "terrain": "ramp:2"}],
+        }
+    )
+    result = learn(config)
+    terrains = [r.terrain for r in result.curve]
+    assert terrains[0] == "flat" and terrains[-1] == "ramp:2"
+
+
+@pytest.mark.parametrize(
+    ("data", "path"),
+    [
+        ({"alpha": 0.3}, "run.alpha"),
+        ({"learner": {"alpha": 2.0}}, "run.learner.alpha"),
+        ({"learner": {"lambda": 0.9}}, "run.learner.lambda"),
+        ({"minutes": "ten"}, "run.minutes"),
+        ({"control_hz": 30}, "run.control_hz"),
+        ({"tiles": {"state_tiles": [5, 5]}}, "run.tiles.state_tiles"),
+        ({"terrain_changes": [{"at_minutes": 1, "terrain": "lava"}]}, "run.terrain_changes[0].terrain"),
+        ({"problem": "dance"}, "run.problem"),
+    ],
+)
+def test_config_errors_name_the_key_path(data: dict, path: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        RunConfig.from_dict(data)
+    assert str(info.value).startswith(path + ":"), str(info.value)

@@ -1,0 +1,143 @@
+"""Policy files: round trip, and refusal of corrupt, truncated, foreign and wrong-version files."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from metawalker.cli import main
+from metawalker.learning.policyfile import (
+    PolicyFileError,
+    _checksum,
+    load_policy,
+    save_policy,
+)
+from metawalker.learning.runs import RunConfig, learn
+
+
+@pytest.fixture(scope="module")
+def policy_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("policy")
+    learn(RunConfig(seed=9, minutes=0.5), out_dir=out)
+    return out / "policy.npz"
+
+
+def _arrays(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def _rewrite(path: Path, dest: Path, edit_meta=None, edit_arrays=None, fix_checksum: bool = True) -> Path:
+    arrays = _arrays(path)
+    meta = json.loads(arrays.pop("metadata").tobytes())
+    if edit_meta:
+        edit_meta(meta)
+    if edit_arrays:
+        edit_arrays(arrays)
+    if fix_checksum:
+        meta["checksum"] = _checksum(meta, arrays)
+    np.savez(dest, metadata=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8), **arrays)
+    return dest
+
+
+def test_round_trip(policy_path: Path, tmp_path: Path) -> None:
+    policy = load_policy(policy_path)
+    meta = policy.metadata
+    assert meta["format"] == "metawalker-policy" and meta["format_version"] == 1
+    assert meta["seed"] == 9 and meta["config"]["problem"] == "walk"
+    assert "negated" in meta["symmetry"]
+    assert len(policy.coder.actions) == 60
+    assert policy.weights.shape == (2**20,)
+    # Loading builds the same coder the learner had.
+    fresh = RunConfig.from_dict(meta["config"])
+    from metawalker.learning.runs import make_coder
+
+    ref = make_coder(fresh)
+    np.testing.assert_array_equal(policy.coder.offsets, ref.offsets)
+    np.testing.assert_array_equal(policy.coder.action_coords, ref.action_coords)
+
+
+def test_simulate_runs_a_policy_file(policy_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", "--controller", str(policy_path), "--duration", "5", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["controller"].startswith("learned")
+
+
+def _refused(path: Path, match: str) -> None:
+    with pytest.raises(PolicyFileError, match=match):
+        load_policy(path)
+
+
+def test_truncated_file_is_refused(policy_path: Path, tmp_path: Path) -> None:
+    data = policy_path.read_bytes()
+    bad = tmp_path / "truncated.npz"
+    bad.write_bytes(data[: len(data) // 2])
+    _refused(bad, "corrupt or truncated")
+
+
+def test_corrupt_bytes_are_refused(policy_path: Path, tmp_path: Path) -> None:
+    data = bytearray(policy_path.read_bytes())
+    with zipfile.ZipFile(policy_path) as z:
+        info = z.getinfo("weights.npy")
+    pos = info.header_offset + 200  # inside the compressed weights
+    data[pos] ^= 0xFF
+    bad = tmp_path / "corrupt.npz"
+    bad.write_bytes(bytes(data))
+    _refused(bad, "corrupt")
+
+
+def test_edited_weights_fail_the_checksum(policy_path: Path, tmp_path: Path) -> None:
+    def edit(arrays: dict) -> None:
+        arrays["weights"] = arrays["weights"].copy()
+        arrays["weights"][123] += 1.0
+
+    bad = _rewrite(policy_path, tmp_path / "edited.npz", edit_arrays=edit, fix_checksum=False)
+    _refused(bad, "checksum")
+
+
+def test_wrong_version_is_refused(policy_path: Path, tmp_path: Path) -> None:
+    bad = _rewrite(policy_path, tmp_path / "v99.npz", edit_meta=lambda m: m.update(format_version=99))
+    _refused(bad, "format version 99")
+
+
+def test_foreign_files_are_refused(tmp_path: Path) -> None:
+    other = tmp_path / "other.npz"
+    np.savez(other, x=np.arange(3))
+    _refused(other, "not a metawalker policy")
+    text = tmp_path / "notes.npz"
+    text.write_text("hello")
+    _refused(text, "corrupt or truncated")
+    _refused(tmp_path / "missing.npz", "does not exist")
+    meta = tmp_path / "meta.npz"
+    np.savez(meta, metadata=np.frombuffer(b'{"format": "something-else"}', dtype=np.uint8))
+    _refused(meta, "not a metawalker policy")
+
+
+def test_pickled_content_is_never_loaded(tmp_path: Path) -> None:
+    evil = tmp_path / "evil.npz"
+    np.savez(evil, metadata=np.array([{"format": "metawalker-policy"}], dtype=object))
+    _refused(evil, "corrupt or truncated|not valid JSON")
+
+
+def test_cli_reports_bad_policy_files_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"\x00" * 100)
+    for argv in (["simulate", "--controller", str(bad)], ["learn", "--from", str(bad), "--minutes", "1"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and "policy" in err
+
+
+def test_save_is_atomic(policy_path: Path, tmp_path: Path) -> None:
+    """A failed save leaves no partial file behind."""
+
+    class Broken:
+        agent = None
+
+    with pytest.raises(AttributeError):
+        save_policy(tmp_path / "p.npz", Broken())
+    assert not list(tmp_path.iterdir())

@@ -1,0 +1,22 @@
+"""Long learning runs (minutes of wall time): run with ``./run test -m slow``."""
+
+from __future__ import annotations
+
+import pytest
+
+from metawalker.learning.runs import RunConfig, learn
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_walk_is_learned_within_30_simulated_minutes(seed: int) -> None:
+    """The paper: walking is found "often under 30 minutes of simulation time"."""
+    result = learn(RunConfig(problem="walk", seed=seed, minutes=30.0))
+    assert result.summary["first_walk_minutes"] is not None
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("problem", ["cot", "speed", "speed_cot"])
+def test_each_optimization_problem_learns_to_walk(problem: str) -> None:
+    result = learn(RunConfig(problem=problem, seed=0, minutes=60.0))
+    assert result.summary["walking_tests"] > 0
