@@ -91,8 +91,23 @@ def test_learn_writes_its_folder_and_prints_json(tmp_path: Path, capsys: pytest.
     assert {p.name for p in out.iterdir()} == {"config.json", "curve.csv", "policy.npz", "summary.json"}
     # ... and learning can continue from its policy.
     more = tmp_path / "more"
-    assert main(["learn", "--from", str(out / "policy.npz"), "--minutes", "0.5", "--out", str(more),
-                 "--json", "--seed", "10"]) == 0
+    assert (
+        main(
+            [
+                "learn",
+                "--from",
+                str(out / "policy.npz"),
+                "--minutes",
+                "0.5",
+                "--out",
+                str(more),
+                "--json",
+                "--seed",
+                "10",
+            ]
+        )
+        == 0
+    )
     cont = json.loads(capsys.readouterr().out)
     assert cont["learning_time_min"] > summary["learning_time_min"]
     assert cont["from"]["policy"].endswith("policy.npz")
@@ -100,8 +115,14 @@ def test_learn_writes_its_folder_and_prints_json(tmp_path: Path, capsys: pytest.
 
 @pytest.mark.parametrize(
     "argv",
-    [["learn", "--problem", "dance"], ["learn", "--minutes", "0"], ["learn", "--seed", "-3"],
-     ["learn", "--control-hz", "33"], ["learn", "--terrain", "tiles:abc"], ["bench", "warp"]],
+    [
+        ["learn", "--problem", "dance"],
+        ["learn", "--minutes", "0"],
+        ["learn", "--seed", "-3"],
+        ["learn", "--control-hz", "33"],
+        ["learn", "--terrain", "tiles:abc"],
+        ["bench", "warp"],
+    ],
 )
 def test_learn_bad_arguments(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     assert main(argv) == 2

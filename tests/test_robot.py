@@ -54,9 +54,32 @@ def test_link_lengths_and_foot_geometry(model: mujoco.MjModel) -> None:
     assert (heel.pos[0] + toe.pos[0]) / 2 == pytest.approx(0.015)
 
 
-def test_only_feet_and_fall_detectors_collide(model: mujoco.MjModel) -> None:
-    colliding = {model.geom(i).name for i in range(model.ngeom) if model.geom_contype[i] == 2}
-    assert colliding == {"heel_L", "toe_L", "heel_R", "toe_R", "head", "hip", "knee_L", "knee_R"}
+COLLIDERS = {"heel_L", "toe_L", "heel_R", "toe_R", "head", "hip", "knee_L", "knee_R"}
+
+
+@pytest.mark.parametrize("spec", ["flat", "ramp:2", "tiles:1"])
+def test_only_feet_and_fall_detectors_collide_and_only_with_the_floor(spec: str) -> None:
+    m = mujoco.MjModel.from_xml_string(build_mjcf(terrain=parse_terrain(spec)))
+    names = [m.geom(i).name for i in range(m.ngeom)]
+    floor = {i for i in range(m.ngeom) if m.geom_bodyid[i] == 0 or m.body(m.geom_bodyid[i]).name == "ramp"}
+    if m.npair:  # explicit pairs: the broad phase is off for every geom
+        assert not m.geom_contype.any() and not m.geom_conaffinity.any()
+        pairs = [
+            (a, b) if a not in floor else (b, a) for a, b in zip(m.pair_geom1, m.pair_geom2, strict=True)
+        ]
+        assert {names[a] for a, _ in pairs} == COLLIDERS
+        assert {b for _, b in pairs} == floor
+        assert len(set(pairs)) == len(COLLIDERS) * len(floor)
+    else:
+        robot = {names[i] for i in range(m.ngeom) if m.geom_contype[i] == 2}
+        assert robot == COLLIDERS
+        for i in range(m.ngeom):
+            for j in range(m.ngeom):
+                can = (m.geom_contype[i] & m.geom_conaffinity[j]) or (
+                    m.geom_contype[j] & m.geom_conaffinity[i]
+                )
+                if can:
+                    assert (names[i] in COLLIDERS) != (names[j] in COLLIDERS)  # robot with floor only
 
 
 def test_motor_limit_default_and_custom() -> None:

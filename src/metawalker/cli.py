@@ -262,6 +262,124 @@ def cmd_learn(args: argparse.Namespace) -> int:
     return 130 if result.summary["interrupted"] else 0
 
 
+# --------------------------------------------------------------------------- sweep / reproduce
+def _backend(args: argparse.Namespace):
+    from metawalker.experiments.backends import make_backend
+
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"metawalker {args.command}: --workers must be >= 1")
+    try:
+        return make_backend(args.backend, args.workers, args.address)
+    except (ValueError, RuntimeError) as exc:
+        raise UsageError(f"metawalker {args.command}: {exc}") from None
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    import tomllib
+
+    out: dict[str, Any] = {}
+    for item in args.set or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise UsageError(f"metawalker {args.command}: --set needs KEY=VALUE, got {item!r}")
+        try:
+            out[key.strip()] = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key.strip()] = value
+    return out
+
+
+def _run_experiments(args: argparse.Namespace, paths: list[Path], mode: str, out: Path) -> int:
+    from metawalker.configtools import ConfigError
+    from metawalker.experiments.run import run_experiments
+
+    backend = _backend(args)
+    overrides = _overrides(args)
+    try:
+        outcome, report = run_experiments(
+            paths, mode, out, backend, progress=not args.json, overrides=overrides
+        )
+    except ConfigError as exc:
+        raise UsageError(f"metawalker {args.command}: {exc}") from None
+    results = json.loads((report.parent / "results.json").read_text())
+    summary = {
+        "report": str(report),
+        "out": str(out),
+        "finished": len(outcome.finished),
+        "skipped": len(outcome.skipped),
+        "failed": outcome.failed,
+        "wall_s": outcome.wall_s,
+        "results": results,
+    }
+
+    def human(r: dict[str, Any]) -> str:
+        lines = [
+            f"{r['finished']} runs done, {r['skipped']} already finished, {len(r['failed'])} failed "
+            f"({r['wall_s'] / 60:.1f} min wall)"
+        ]
+        t2 = r["results"].get("table2", {})
+        if t2:
+            lines.append("Table II (ours; paper in parentheses):")
+            from metawalker.report.paper import TABLE_II
+
+            for problem, row in t2.items():
+                p = TABLE_II.get(problem, (None,) * 4)
+
+                def f(x: Any, d: int = 3) -> str:
+                    return "-" if x is None else f"{x:.{d}f}"
+
+                lines.append(
+                    f"  {problem:<10} converged {row['converged']}/{row['seeds']}  "
+                    f"speed avg {f(row['avg_speed'])} ({f(p[0])}) max {f(row['max_speed'])} "
+                    f"({f(p[1])})  CoT avg {f(row['avg_cot'])} ({f(p[2])}) min {f(row['min_cot'])} "
+                    f"({f(p[3])})"
+                )
+        ls = r["results"].get("learning_speed", {})
+        for problem, row in ls.items():
+            med = "-" if row.get("median") is None else f"{row['median']:.1f}"
+            lines.append(f"  first walk {problem:<10} median {med} min, {row['walked']}/{row['runs']} walked")
+        rob = r["results"].get("robustness")
+        if rob and rob.get("rows"):
+            lines.append(
+                f"  robustness: learned copes up to {rob['learned_copes_cm']} cm, "
+                f"PD up to {rob['pd_copes_cm']} cm (paper: learning up to 1 cm)"
+            )
+        lines.append(f"report: {r['report']}")
+        return "\n".join(lines)
+
+    _emit(summary, args.json, human)
+    return 0 if not outcome.failed else 1
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    paths = [Path(p) for p in args.configs]
+    for p in paths:
+        if not p.is_file():
+            raise UsageError(f"metawalker sweep: no such experiment file {p}")
+    mode = "quick" if args.quick else "full" if args.full else "default"
+    out = Path(args.out) if args.out else Path("results") / "-".join(p.stem for p in paths)
+    return _run_experiments(args, paths, mode, out)
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from metawalker.experiments.run import paper_paths
+
+    mode = "full" if args.full else "quick"
+    out = Path(args.out) if args.out else Path("results") / mode
+    return _run_experiments(args, paper_paths(), mode, out)
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from metawalker.report.build import build_report
+
+    try:
+        path = build_report(args.results)
+    except FileNotFoundError as exc:
+        raise UsageError(f"metawalker report: {exc}") from None
+    print(f"report: {path}")
+    return 0
+
+
 # --------------------------------------------------------------------------- model
 def cmd_model(args: argparse.Namespace) -> int:
     from metawalker.robot.mjcf import SimOptions, build_mjcf
@@ -378,6 +496,50 @@ def build_parser() -> argparse.ArgumentParser:
     lp.add_argument("--quiet", action="store_true", help="no progress bar")
     lp.add_argument("--json", action="store_true", help="print the summary as JSON")
     lp.set_defaults(func=cmd_learn)
+
+    def sweep_args(parser: argparse.ArgumentParser) -> None:
+        parser.add_argument(
+            "--workers",
+            type=int,
+            default=None,
+            help="parallel runs (default: all CPUs; with --backend ray: local Ray CPUs)",
+        )
+        parser.add_argument(
+            "--backend", choices=["local", "ray"], default="local", help="local processes (default) or Ray"
+        )
+        parser.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
+        parser.add_argument("--out", metavar="DIR", default=None, help="results folder")
+        parser.add_argument(
+            "--set",
+            action="append",
+            metavar="KEY=VALUE",
+            help="override an [experiment] key in every file, e.g. --set seeds=2 "
+            "(TOML values: --set 'seeds=[0, 5]')",
+        )
+        parser.add_argument("--json", action="store_true", help="print the outcome as JSON, no progress bar")
+
+    rp = sub.add_parser("reproduce", help="run the paper's experiments and write the report")
+    group = rp.add_mutually_exclusive_group()
+    group.add_argument(
+        "--quick",
+        action="store_true",
+        help="few seeds, short runs: every table and plot in minutes (default)",
+    )
+    group.add_argument("--full", action="store_true", help="the paper's protocol (50 seeds per problem)")
+    sweep_args(rp)
+    rp.set_defaults(func=cmd_reproduce)
+
+    sw = sub.add_parser("sweep", help="run experiment config files (TOML) and write their report")
+    sw.add_argument("configs", nargs="+", metavar="CONFIG.toml", help="experiment files (see configs/)")
+    group = sw.add_mutually_exclusive_group()
+    group.add_argument("--quick", action="store_true", help="use the files' [quick] settings")
+    group.add_argument("--full", action="store_true", help="use the files' [full] settings")
+    sweep_args(sw)
+    sw.set_defaults(func=cmd_sweep)
+
+    rpt = sub.add_parser("report", help="(re)write the report of a results folder")
+    rpt.add_argument("results", metavar="DIR", help="a folder written by reproduce or sweep")
+    rpt.set_defaults(func=cmd_report)
 
     m = sub.add_parser("model", help="write the MJCF model (opens in MuJoCo's viewer)")
     m.add_argument("--xml", required=True, metavar="FILE", help="output file, or - for stdout")

@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from metawalker.robot.params import GRAVITY_MPS2, META, RobotParams
+from metawalker.robot.params import GRAVITY_MPS2, META, ContactParams, RobotParams
 from metawalker.robot.terrain import FlatTerrain, RampTerrain, Terrain, TileTerrain
 
 SIDES = ("L", "R")
@@ -47,6 +47,9 @@ FALL_DETECTORS = ("head", "hip", "knee_L", "knee_R")
 
 FOOT_SENSORS = ("heel_L", "toe_L", "heel_R", "toe_R")
 """Names of the touch sensors of the foot switches, in sensordata order."""
+
+FOOT_GEOMS = FOOT_SENSORS
+"""Names of the heel and toe contact spheres (the same names as their sensors)."""
 
 
 @dataclass(frozen=True)
@@ -121,6 +124,30 @@ def _floor_xml(terrain: Terrain) -> str:
     raise TypeError(f"unknown terrain {terrain!r}")
 
 
+def _floor_geom_names(terrain: Terrain) -> tuple[str, ...] | None:
+    """The floor geoms to pair explicitly with the robot, or ``None`` to use the broad phase."""
+    if isinstance(terrain, FlatTerrain):
+        return ("floor",)
+    if isinstance(terrain, RampTerrain):
+        return ("ramp_level", "ramp")
+    return None
+
+
+def _pairs_xml(floor_geoms: tuple[str, ...] | None, c: ContactParams) -> str:
+    if floor_geoms is None:
+        return ""
+    rows = []
+    for floor in floor_geoms:
+        for geom in (*FOOT_GEOMS, *FALL_DETECTORS):
+            condim = 3 if geom in FOOT_GEOMS else 1
+            rows.append(
+                f'<pair geom1="{geom}" geom2="{floor}" condim="{condim}" '
+                f'friction="{_vec(c.friction, c.friction, 0.005, 0.0001, 0.0001)}" '
+                f'solref="{_vec(c.timeconst_s, c.dampratio)}" solimp="{_vec(*c.solimp)}"/>'
+            )
+    return "<contact>\n    " + "\n    ".join(rows) + "\n  </contact>"
+
+
 def _leg_xml(p: RobotParams, side: str) -> str:
     y = LEG_Y_OFFSET_M if side == "L" else -LEG_Y_OFFSET_M
     ul, ll, ft = p.upper_leg, p.lower_leg, p.foot
@@ -176,6 +203,12 @@ def build_mjcf(
     if not limit > 0:
         raise ValueError(f"hip torque limit must be > 0 N m, got {limit}")
     b, c = params.body, params.contact
+    # On a floor of one or two geoms, listing the contact pairs explicitly skips
+    # MuJoCo's broad phase (about 12 % of a physics step); a tiled floor has too
+    # many geoms for that and keeps the broad phase.
+    floor_geoms = _floor_geom_names(terrain)
+    explicit = floor_geoms is not None
+    collide = 'contype="0" conaffinity="0"' if explicit else None
     hip_z0 = params.leg_length_m + params.foot.radius_m
     solref = _vec(c.timeconst_s, c.dampratio)
     solimp = _vec(*c.solimp)
@@ -200,10 +233,10 @@ def build_mjcf(
   <default>
     <geom contype="0" conaffinity="0" solref="{solref}" solimp="{solimp}" friction="{_f(c.friction)} 0.005 0.0001"/>
     <default class="visual"><geom contype="0" conaffinity="0" group="1" mass="0"/></default>
-    <default class="foot"><geom contype="2" conaffinity="1" condim="3" group="2" mass="0"/></default>
-    <default class="detector"><geom contype="2" conaffinity="1" condim="1" group="3" mass="0"
+    <default class="foot"><geom {collide or 'contype="2" conaffinity="1"'} condim="3" group="2" mass="0"/></default>
+    <default class="detector"><geom {collide or 'contype="2" conaffinity="1"'} condim="1" group="3" mass="0"
                                     rgba="0.9 0.1 0.1 0.5"/></default>
-    <default class="floor"><geom contype="1" conaffinity="2" condim="3" group="0"/></default>
+    <default class="floor"><geom {collide or 'contype="1" conaffinity="2"'} condim="3" group="0"/></default>
     <site group="4" rgba="0.1 0.8 0.1 0.3"/>
   </default>
   <worldbody>
@@ -225,6 +258,7 @@ def build_mjcf(
       {_leg_xml(params, "R")}
     </body>
   </worldbody>
+  {_pairs_xml(floor_geoms, c)}
   <equality>
     <joint name="bisect_hip" joint1="hip_L" joint2="hip_R" polycoef="0 -1 0 0 0" solref="{eq_ref}"/>
     <joint name="latch_L" joint1="knee_L" polycoef="0 0 0 0 0" solref="{eq_ref}"/>

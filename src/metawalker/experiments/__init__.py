@@ -1,0 +1,1 @@
+"""Experiments: configs, tasks, sweeps over seeds on local processes or Ray, the paper's protocol."""

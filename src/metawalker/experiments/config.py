@@ -1,0 +1,183 @@
+"""Experiment configs: TOML files that say which learning runs an experiment needs.
+
+An experiment file has one ``[experiment]`` table and optional ``[run]``,
+``[quick]`` and ``[full]`` tables::
+
+    [experiment]
+    name = "fig5"
+    kind = "learning"            # learning | robustness | ramp
+    problems = ["cot", "speed", "speed_cot"]
+    seeds = 50                   # a count (seeds 0..N-1) or a list
+    minutes = 60.0
+
+    [run]                        # any RunConfig field, for every run
+    control_hz = 25.0
+
+    [quick]                      # replaces [experiment] keys under --quick
+    seeds = 4
+    minutes = 30.0
+
+Kind-specific keys: ``robustness`` takes ``heights_cm`` (list), ``eval_floors``
+(floors each learned walker and the PD controller are tested on) and
+``eval_seed``; ``ramp`` takes ``slopes_deg``, ``flat_minutes`` and
+``ramp_start_m``. Loading validates everything and names the key path of the
+first problem (e.g. ``fig5.toml: experiment.seeds: expected an integer or a
+list of integers, got 'many'``).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from metawalker.configtools import ConfigError, FieldError, from_dict
+from metawalker.learning.runs import RunConfig
+from metawalker.learning.trainers import PROBLEMS
+from metawalker.robot.terrain import parse_terrain
+
+KINDS = ("learning", "robustness", "ramp")
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One experiment of the paper (or of the user).
+
+    :param name: short name; also the name of its section in the report.
+    :param kind: ``learning`` (problems x seeds), ``robustness`` (x tile heights,
+        then an evaluation against the PD controller) or ``ramp`` (flat, then a
+        ramp without notice).
+    :param description: one line for the report.
+    :param problems: optimization problems to learn.
+    :param seeds: number of seeds (0..N-1) or an explicit list.
+    :param minutes: simulated learning minutes per run (for ``ramp``: after the ramp appears).
+    :param terrain: the floor for ``learning`` runs.
+    :param heights_cm: ``robustness``: maximum tile heights (cm).
+    :param eval_floors: ``robustness``: random floors each controller is tested on.
+    :param eval_seed: ``robustness``: seed of those floors.
+    :param slopes_deg: ``ramp``: ramp slopes (degrees, positive uphill).
+    :param flat_minutes: ``ramp``: minutes on the flat floor before the ramp.
+    :param ramp_start_m: ``ramp``: where the ramp starts (m).
+    """
+
+    name: str
+    kind: str = "learning"
+    description: str = ""
+    problems: tuple[str, ...] = ("walk",)
+    seeds: int | tuple[int, ...] = 1
+    minutes: float = 60.0
+    terrain: str = "flat"
+    heights_cm: tuple[float, ...] = ()
+    eval_floors: int = 20
+    eval_seed: int = 1000
+    slopes_deg: tuple[float, ...] = ()
+    flat_minutes: float = 30.0
+    ramp_start_m: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not self.name or not all(c.isalnum() or c in "-_" for c in self.name):
+            raise FieldError("name", f"must be letters, digits, '-' or '_', got {self.name!r}")
+        if self.kind not in KINDS:
+            raise FieldError("kind", f"must be one of {', '.join(KINDS)}, got {self.kind!r}")
+        if not self.problems:
+            raise FieldError("problems", "needs at least one problem")
+        for i, p in enumerate(self.problems):
+            if p not in PROBLEMS:
+                raise FieldError(f"problems[{i}]", f"must be one of {', '.join(PROBLEMS)}, got {p!r}")
+        seeds = self.seed_list
+        if not seeds or any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+            raise FieldError(
+                "seeds", f"must be a count >= 1 or a list of distinct seeds >= 0, got {self.seeds}"
+            )
+        if not (math.isfinite(self.minutes) and self.minutes > 0):
+            raise FieldError("minutes", f"must be > 0, got {self.minutes}")
+        try:
+            parse_terrain(self.terrain)
+        except ValueError as exc:
+            raise FieldError("terrain", str(exc)) from None
+        if self.kind == "robustness":
+            if not self.heights_cm:
+                raise FieldError("heights_cm", "a robustness experiment needs tile heights")
+            for i, h in enumerate(self.heights_cm):
+                if not 0 <= h <= 20:
+                    raise FieldError(f"heights_cm[{i}]", f"must be in [0, 20] cm, got {h}")
+            if self.eval_floors < 1:
+                raise FieldError("eval_floors", f"must be >= 1, got {self.eval_floors}")
+        if self.kind == "ramp":
+            if not self.slopes_deg:
+                raise FieldError("slopes_deg", "a ramp experiment needs slopes")
+            for i, s in enumerate(self.slopes_deg):
+                if not -15 <= s <= 15:
+                    raise FieldError(f"slopes_deg[{i}]", f"must be within +-15 degrees, got {s}")
+            if not self.flat_minutes > 0:
+                raise FieldError("flat_minutes", f"must be > 0, got {self.flat_minutes}")
+
+    @property
+    def seed_list(self) -> list[int]:
+        """The seeds as a list."""
+        return list(range(self.seeds)) if isinstance(self.seeds, int) else list(self.seeds)
+
+
+@dataclass(frozen=True)
+class ExperimentFile:
+    """A loaded experiment file: the experiment and the run settings shared by its runs."""
+
+    path: Path
+    experiment: Experiment
+    run: dict[str, Any] = field(default_factory=dict)
+
+    def base_run(self) -> RunConfig:
+        """The RunConfig every run of the experiment starts from."""
+        return RunConfig.from_dict(self.run, f"{self.path.name}: run")
+
+
+def load_experiment(
+    path: str | Path, mode: str = "default", overrides: dict[str, Any] | None = None
+) -> ExperimentFile:
+    """Load and validate an experiment TOML file; ``mode`` is ``default``, ``quick`` or ``full``.
+
+    ``overrides`` replaces ``[experiment]`` keys after the mode's table (e.g.
+    ``{"seeds": 2}`` for a smaller sweep). Raises :class:`ConfigError` whose
+    message starts with the file name and key path.
+    """
+    path = Path(path)
+    if mode not in ("default", "quick", "full"):
+        raise ValueError(f"mode must be default, quick or full, got {mode!r}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such experiment file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path.name}: not valid TOML: {exc}") from None
+    unknown = sorted(set(data) - {"experiment", "run", "quick", "full"})
+    if unknown:
+        raise ConfigError(f"{path.name}: {unknown[0]}: unknown table (known: experiment, run, quick, full)")
+    if "experiment" not in data:
+        raise ConfigError(f"{path.name}: experiment: missing table [experiment]")
+    exp = dict(data["experiment"])
+    for m in ("quick", "full"):
+        if m in data and not isinstance(data[m], dict):
+            raise ConfigError(f"{path.name}: {m}: expected a table")
+    section = "experiment"
+    if mode in data:
+        exp.update(data[mode])
+        section = mode
+    if overrides:
+        exp.update(overrides)
+        section = "overrides"
+    if isinstance(exp.get("seeds"), list):
+        exp["seeds"] = tuple(exp["seeds"])
+    experiment = from_dict(Experiment, exp, f"{path.name}: {section}")
+    run = data.get("run", {})
+    if not isinstance(run, dict):
+        raise ConfigError(f"{path.name}: run: expected a table of run settings")
+    loaded = ExperimentFile(path=path, experiment=experiment, run=dict(run))
+    loaded.base_run()  # validate now, with the key path
+    return loaded
+
+
+def with_overrides(loaded: ExperimentFile, **changes: Any) -> ExperimentFile:
+    """A copy with experiment fields replaced (for tests and quick smoke runs)."""
+    return replace(loaded, experiment=replace(loaded.experiment, **changes))

@@ -1,0 +1,123 @@
+"""Expand experiment files into tasks, and the paper's protocol into one plan."""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from dataclasses import replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from metawalker import __version__
+from metawalker.experiments.config import ExperimentFile, load_experiment
+from metawalker.experiments.tasks import Task
+from metawalker.learning.runs import RunConfig, TerrainChange, write_json_atomic
+
+PAPER_EXPERIMENTS = ("fig5", "table2", "robustness", "ramp", "convergence")
+"""The experiment files ``metawalker reproduce`` runs, in report order."""
+
+
+def packaged_configs() -> Path:
+    """The folder of the experiment configs shipped with metawalker (``configs/`` in the repo)."""
+    return Path(str(resources.files("metawalker") / "experiments" / "configs"))
+
+
+def _fmt(x: float) -> str:
+    return f"{x:g}"
+
+
+def tasks_for(loaded: ExperimentFile) -> list[Task]:
+    """The tasks of one experiment."""
+    e = loaded.experiment
+    base = loaded.base_run()
+    tasks: list[Task] = []
+    if e.kind == "learning":
+        for p in e.problems:
+            for s in e.seed_list:
+                cfg = replace(base, problem=p, seed=s, minutes=e.minutes, terrain=e.terrain)
+                tasks.append(Task("learn", cfg, label=f"{p}-s{s}"))
+    elif e.kind == "robustness":
+        for h in e.heights_cm:
+            ev = {"height_cm": float(h), "eval_floors": e.eval_floors, "eval_seed": e.eval_seed}
+            for p in e.problems:
+                for s in e.seed_list:
+                    cfg = replace(base, problem=p, seed=s, minutes=e.minutes, terrain=f"tiles:{_fmt(h)}:{s}")
+                    tasks.append(Task("learn_eval", cfg, ev, label=f"tiles{_fmt(h)}-{p}-s{s}"))
+            pd_cfg = replace(base, problem="walk", seed=0, minutes=1.0, terrain=f"tiles:{_fmt(h)}")
+            tasks.append(Task("pd_eval", pd_cfg, ev, label=f"pd-tiles{_fmt(h)}"))
+    elif e.kind == "ramp":
+        for slope in e.slopes_deg:
+            ramp = f"ramp:{_fmt(slope)}:{_fmt(e.ramp_start_m)}"
+            for p in e.problems:
+                for s in e.seed_list:
+                    cfg = replace(
+                        base,
+                        problem=p,
+                        seed=s,
+                        minutes=e.flat_minutes + e.minutes,
+                        terrain="flat",
+                        terrain_changes=(TerrainChange(e.flat_minutes, ramp),),
+                    )
+                    tasks.append(Task("learn", cfg, label=f"ramp{_fmt(slope)}-{p}-s{s}"))
+    else:  # pragma: no cover - Experiment validates kind
+        raise ValueError(e.kind)
+    return tasks
+
+
+def manifest_entry(loaded: ExperimentFile, tasks: list[Task]) -> dict[str, Any]:
+    """What the report needs to know of an experiment."""
+    e = loaded.experiment
+    return {
+        "name": e.name,
+        "kind": e.kind,
+        "description": e.description,
+        "file": loaded.path.name,
+        "config_text": loaded.path.read_text(),
+        "experiment": {k: (list(v) if isinstance(v, tuple) else v) for k, v in e.__dict__.items()},
+        "run": loaded.run,
+        "run_ids": [t.run_id for t in tasks],
+    }
+
+
+def plan(
+    paths: list[Path],
+    mode: str,
+    overrides: dict[str, Any] | None = None,
+) -> tuple[list[Task], dict[str, Any]]:
+    """Tasks and manifest for a list of experiment files (``overrides``: see :func:`load_experiment`)."""
+    tasks: list[Task] = []
+    entries = []
+    for path in paths:
+        loaded = load_experiment(path, mode, overrides)
+        exp_tasks = tasks_for(loaded)
+        tasks += exp_tasks
+        entries.append(manifest_entry(loaded, exp_tasks))
+    manifest = {
+        "mode": mode,
+        "created": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "experiments": entries,
+        "metawalker": __version__,
+        "python": platform.python_version(),
+    }
+    return tasks, manifest
+
+
+def write_manifest(out: Path, manifest: dict[str, Any], sweep: dict[str, Any] | None = None) -> None:
+    """Write ``manifest.json``, keeping the record of earlier sweeps on the same folder."""
+    path = out / "manifest.json"
+    history = []
+    if path.is_file():
+        try:
+            history = json.loads(path.read_text()).get("sweeps", [])
+        except (OSError, json.JSONDecodeError):
+            history = []
+    if sweep is not None:
+        history.append(sweep)
+    write_json_atomic(path, manifest | {"sweeps": history})
+
+
+def run_config_of(task_data: dict[str, Any]) -> RunConfig:
+    """The RunConfig of a stored task."""
+    return RunConfig.from_dict(task_data["config"], "task.config")

@@ -1,0 +1,154 @@
+"""Tasks: the unit of work of a sweep, and how one is executed.
+
+An experiment expands into tasks. A task is fully described by its kind, its
+:class:`RunConfig` and a few parameters; its ``run_id`` is derived from that
+content, so two experiments that need the same run (Fig. 5 and Table II) share
+it, and a rerun recognises what is already done.
+
+Kinds:
+
+* ``learn``: a learning session (:func:`metawalker.learning.runs.learn`).
+* ``learn_eval``: a learning session on tiles, then the final policy tested
+  greedily on ``eval_floors`` fixed random floors (``evaluation.json``).
+* ``pd_eval``: Meta's PD controller on those same floors (no learning).
+
+:func:`execute_task` writes a task's files into a folder; the sweep moves the
+folder into place atomically.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from metawalker import __version__
+from metawalker.control.pd import PDController
+from metawalker.learning.policyfile import load_policy
+from metawalker.learning.runs import RunConfig, learn, make_walker, write_json_atomic
+from metawalker.robot.terrain import TileTerrain
+from metawalker.sim.episode import run_controller
+
+TASK_KINDS = ("learn", "learn_eval", "pd_eval")
+
+
+@dataclass(frozen=True)
+class Task:
+    """One unit of work.
+
+    :param kind: ``learn``, ``learn_eval`` or ``pd_eval``.
+    :param config: the learning session (for ``pd_eval``: the walker settings).
+    :param params: kind-specific parameters (evaluation floors), JSON-ready.
+    :param label: a readable prefix of the run id.
+    """
+
+    kind: str
+    config: RunConfig
+    params: dict[str, Any] = field(default_factory=dict)
+    label: str = ""
+
+    @property
+    def run_id(self) -> str:
+        """Content-derived identifier: the same work always gets the same id."""
+        body = json.dumps(
+            {"kind": self.kind, "config": self.config.to_dict(), "params": self.params}, sort_keys=True
+        )
+        digest = hashlib.sha256(body.encode()).hexdigest()[:10]
+        return f"{self.label or self.kind}-{digest}"
+
+    @property
+    def cost_minutes(self) -> float:
+        """Simulated minutes of work (for progress and scheduling)."""
+        if self.kind == "pd_eval":
+            return 0.1 * self.params.get("eval_floors", 1) / 20.0
+        return self.config.minutes
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (written as ``task.json`` next to the results)."""
+        return {
+            "run_id": self.run_id,
+            "kind": self.kind,
+            "label": self.label,
+            "params": self.params,
+            "config": self.config.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Task:
+        """Inverse of :meth:`to_dict`."""
+        return cls(
+            kind=data["kind"],
+            config=RunConfig.from_dict(data["config"], "task.config"),
+            params=dict(data.get("params", {})),
+            label=data.get("label", ""),
+        )
+
+
+def evaluation_floors(height_m: float, n_floors: int, seed: int) -> list[np.ndarray]:
+    """The fixed random floors a robustness evaluation uses (tile heights, m)."""
+    terrain = TileTerrain(height_m)
+    return [terrain.draw_heights(np.random.default_rng([seed, k])) for k in range(n_floors)]
+
+
+def evaluate_on_floors(
+    controller: Any, config: RunConfig, height_m: float, n_floors: int, seed: int
+) -> dict[str, Any]:
+    """Run ``controller`` greedily on each evaluation floor; count 16-footstep successes."""
+    walker = make_walker(config, TileTerrain(height_m).spec())
+    results = []
+    for heights in evaluation_floors(height_m, n_floors, seed):
+        walker.set_tile_heights(heights)
+        s = run_controller(walker, controller, max_footsteps=config.max_footsteps)
+        results.append(
+            {
+                "footsteps": s.footsteps,
+                "ended_by": s.ended_by,
+                "hip_speed_mps": s.hip_speed_mps,
+                "cost_of_transport": s.cost_of_transport,
+            }
+        )
+    successes = sum(r["footsteps"] >= config.max_footsteps for r in results)
+    return {
+        "height_cm": height_m * 100.0,
+        "floors": n_floors,
+        "eval_seed": seed,
+        "successes": successes,
+        "success_rate": successes / n_floors,
+        "runs": results,
+    }
+
+
+def execute_task(task: Task, folder: Path) -> None:
+    """Do ``task``, writing its files (``task.json`` last) into ``folder``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    if task.kind in ("learn", "learn_eval"):
+        learn(task.config, out_dir=folder)
+    if task.kind == "learn_eval":
+        policy = load_policy(folder / "policy.npz")
+        ev = evaluate_on_floors(
+            policy.greedy_controller(),
+            task.config,
+            task.params["height_cm"] / 100.0,
+            task.params["eval_floors"],
+            task.params["eval_seed"],
+        )
+        write_json_atomic(folder / "evaluation.json", ev | {"controller": "learned"})
+    elif task.kind == "pd_eval":
+        ev = evaluate_on_floors(
+            PDController(),
+            task.config,
+            task.params["height_cm"] / 100.0,
+            task.params["eval_floors"],
+            task.params["eval_seed"],
+        )
+        write_json_atomic(folder / "evaluation.json", ev | {"controller": "pd"})
+    elif task.kind != "learn":
+        raise ValueError(f"unknown task kind {task.kind!r}")
+    wall = time.perf_counter() - t0
+    write_json_atomic(folder / "task.json", task.to_dict() | {"wall_time_s": wall, "metawalker": __version__})

@@ -1,0 +1,374 @@
+"""Turn finished runs into the paper's tables: Table II, learning speed, ranking,
+robustness, adaptivity and convergence. Pure functions of loaded run data.
+
+Definitions *[choice]* (documented in ``docs/experiments.md``):
+
+* A run has **converged** when its final test run walks the full 16 footsteps.
+* A converged run's **speed** and **cost of transport** are the means over its
+  walking test runs in the last quarter of its learning time (the learned gait,
+  not one lucky test run).
+* **Learning speed** is ``first_walk_minutes``: learning time at the first test
+  run with 16 footsteps; a run that never walks is a failure.
+* A controller **copes** with a floor height when it walks 16 footsteps on at
+  least half of the evaluation floors.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import statistics
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FULL_FOOTSTEPS = 16
+STEADY_FRACTION = 0.25
+COPES_RATE = 0.5
+
+
+@dataclass
+class Run:
+    """A finished run as the report sees it."""
+
+    run_id: str
+    task: dict[str, Any]
+    summary: dict[str, Any] | None
+    curve: list[dict[str, Any]] = field(default_factory=list)
+    evaluation: dict[str, Any] | None = None
+    folder: Path | None = None
+
+    @property
+    def kind(self) -> str:
+        """Task kind."""
+        return self.task["kind"]
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The run config (a dict)."""
+        return self.task["config"]
+
+    @property
+    def problem(self) -> str:
+        """Optimization problem."""
+        return self.config["problem"]
+
+    @property
+    def seed(self) -> int:
+        """Seed."""
+        return int(self.config["seed"])
+
+
+def _num(x: str) -> float | None:
+    if x == "" or x is None:
+        return None
+    return float(x)
+
+
+def read_curve(path: Path) -> list[dict[str, Any]]:
+    """``curve.csv`` as a list of typed rows."""
+    rows = []
+    with open(path, newline="") as fh:
+        for r in csv.DictReader(fh):
+            rows.append(
+                {
+                    "learning_runs": int(r["learning_runs"]),
+                    "learning_time_min": float(r["learning_time_min"]),
+                    "footsteps": int(r["footsteps"]),
+                    "hip_speed_mps": float(r["hip_speed_mps"]),
+                    "cost_of_transport": _num(r["cost_of_transport"]),
+                    "return": float(r["return"]),
+                    "ended_by": r["ended_by"],
+                    "terrain": r.get("terrain", ""),
+                }
+            )
+    return rows
+
+
+def load_run(folder: Path) -> Run:
+    """Load a finished run folder."""
+
+    def optional_json(name: str) -> Any:
+        path = folder / name
+        return json.loads(path.read_text()) if path.is_file() else None
+
+    curve = read_curve(folder / "curve.csv") if (folder / "curve.csv").is_file() else []
+    return Run(
+        folder.name,
+        optional_json("task.json"),
+        optional_json("summary.json"),
+        curve,
+        optional_json("evaluation.json"),
+        folder,
+    )
+
+
+def load_runs(root: Path, run_ids: Iterable[str]) -> list[Run]:
+    """The finished runs among ``run_ids`` (missing ones are skipped)."""
+    out = []
+    for rid in run_ids:
+        folder = root / "runs" / rid
+        if (folder / "task.json").is_file():
+            out.append(load_run(folder))
+    return out
+
+
+# --------------------------------------------------------------------------- per run
+def converged(run: Run) -> bool:
+    """The final test run walked the full 16 footsteps."""
+    return bool(run.curve) and run.curve[-1]["footsteps"] >= FULL_FOOTSTEPS
+
+
+def steady_tests(run: Run) -> list[dict[str, Any]]:
+    """Walking test runs in the last quarter of the run's learning time."""
+    if not run.curve:
+        return []
+    end = run.curve[-1]["learning_time_min"]
+    start = run.curve[0]["learning_time_min"]
+    cut = end - STEADY_FRACTION * (end - start)
+    return [r for r in run.curve if r["learning_time_min"] >= cut and r["footsteps"] >= FULL_FOOTSTEPS]
+
+
+def gait_measures(run: Run) -> dict[str, float | None]:
+    """Speed, cost of transport and return of a run's learned gait (means of its steady tests)."""
+    tests = steady_tests(run)
+    if not tests:
+        return {"speed": None, "cot": None, "return": None, "tests": 0}
+    cots = [r["cost_of_transport"] for r in tests if r["cost_of_transport"] is not None]
+    return {
+        "speed": statistics.fmean(r["hip_speed_mps"] for r in tests),
+        "cot": statistics.fmean(cots) if cots else None,
+        "return": statistics.fmean(r["return"] for r in tests),
+        "tests": len(tests),
+    }
+
+
+# --------------------------------------------------------------------------- Table II
+def table2_row(runs: list[Run]) -> dict[str, Any]:
+    """Average and best speed and CoT over the converged runs of one problem."""
+    conv = [r for r in runs if converged(r)]
+    measures = [gait_measures(r) for r in conv]
+    speeds = [m["speed"] for m in measures if m["speed"] is not None]
+    cots = [m["cot"] for m in measures if m["cot"] is not None]
+    return {
+        "seeds": len(runs),
+        "converged": len(conv),
+        "failures": len(runs) - len(conv),
+        "avg_speed": statistics.fmean(speeds) if speeds else None,
+        "max_speed": max(speeds) if speeds else None,
+        "avg_cot": statistics.fmean(cots) if cots else None,
+        "min_cot": min(cots) if cots else None,
+    }
+
+
+# --------------------------------------------------------------------------- learning speed
+def learning_speed(runs: list[Run]) -> dict[str, Any]:
+    """Minutes to the first 16-footstep test run: median, quartiles, range, failures."""
+    firsts = sorted(
+        r.summary["first_walk_minutes"]
+        for r in runs
+        if r.summary and r.summary.get("first_walk_minutes") is not None
+    )
+    out: dict[str, Any] = {"runs": len(runs), "walked": len(firsts), "failures": len(runs) - len(firsts)}
+    if firsts:
+        q = np.percentile(firsts, [25, 50, 75])
+        out |= {
+            "median": float(q[1]),
+            "q1": float(q[0]),
+            "q3": float(q[2]),
+            "min": firsts[0],
+            "max": firsts[-1],
+            "under_3": sum(f < 3 for f in firsts),
+            "under_30": sum(f < 30 for f in firsts),
+        }
+    return out
+
+
+# --------------------------------------------------------------------------- ranking
+OBJECTIVES = {
+    "speed": ("speed", True),
+    "cot": ("cot", False),
+    "speed_cot": ("return", True),
+    "walk": ("return", True),
+}
+"""What each problem's walkers are ranked on: (measure, higher is better)."""
+
+
+def ranking(runs: list[Run]) -> list[dict[str, Any]]:
+    """Converged runs of one problem, best first, on the problem's objective."""
+    if not runs:
+        return []
+    key, higher = OBJECTIVES[runs[0].problem]
+    rows = []
+    for r in runs:
+        if not converged(r):
+            continue
+        m = gait_measures(r)
+        if m[key] is None:
+            continue
+        rows.append(
+            {
+                "run_id": r.run_id,
+                "seed": r.seed,
+                "problem": r.problem,
+                **m,
+                "first_walk_minutes": r.summary.get("first_walk_minutes") if r.summary else None,
+            }
+        )
+    rows.sort(key=lambda row: row[key], reverse=higher)
+    for i, row in enumerate(rows, 1):
+        row["rank"] = i
+        row["objective"] = key
+    return rows
+
+
+# --------------------------------------------------------------------------- curves
+def resample(run: Run, grid: np.ndarray, key: str, walking_only: bool = False) -> np.ndarray:
+    """A run's test-run measure on a time grid (min), holding the latest test's value."""
+    out = np.full(grid.shape, np.nan)
+    if not run.curve:
+        return out
+    times = np.array([r["learning_time_min"] for r in run.curve])
+    vals = []
+    for r in run.curve:
+        v = r[key]
+        if v is None or (walking_only and r["footsteps"] < FULL_FOOTSTEPS):
+            v = np.nan
+        vals.append(float(v))
+    idx = np.searchsorted(times, grid, side="right") - 1
+    ok = idx >= 0
+    out[ok] = np.array(vals)[idx[ok]]
+    return out
+
+
+def mean_curve(
+    runs: list[Run],
+    grid: np.ndarray,
+    key: str,
+    walking_only: bool = False,
+) -> dict[str, np.ndarray]:
+    """Mean, 25th and 75th percentile over runs of a resampled test measure."""
+    if not runs:
+        nan = np.full(grid.shape, np.nan)
+        return {"mean": nan, "q1": nan, "q3": nan, "n": np.zeros(grid.shape)}
+    m = np.vstack([resample(r, grid, key, walking_only) for r in runs])
+    n = np.sum(np.isfinite(m), axis=0)
+    mean = np.full(grid.shape, np.nan)
+    q1 = np.full(grid.shape, np.nan)
+    q3 = np.full(grid.shape, np.nan)
+    for j in range(grid.size):
+        col = m[:, j][np.isfinite(m[:, j])]
+        if col.size:
+            mean[j] = col.mean()
+            q1[j], q3[j] = np.percentile(col, [25, 75])
+    return {"mean": mean, "q1": q1, "q3": q3, "n": n}
+
+
+# --------------------------------------------------------------------------- robustness
+def robustness(runs: list[Run]) -> dict[str, Any]:
+    """Success rates of learned walkers and of the PD controller per tile height."""
+    by_height: dict[float, dict[str, Any]] = {}
+    for r in runs:
+        if r.evaluation is None:
+            continue
+        h = float(r.evaluation["height_cm"])
+        row = by_height.setdefault(
+            h, {"height_cm": h, "learned": [], "pd": None, "learned_walked": 0, "learned_runs": 0}
+        )
+        if r.kind == "pd_eval":
+            row["pd"] = r.evaluation["success_rate"]
+        else:
+            row["learned"].append(r.evaluation["success_rate"])
+            row["learned_runs"] += 1
+            row["learned_walked"] += int(bool(r.summary and r.summary.get("first_walk_minutes") is not None))
+    rows = []
+    for h in sorted(by_height):
+        row = by_height[h]
+        rates = row["learned"]
+        row["learned_mean"] = statistics.fmean(rates) if rates else None
+        row["learned_best"] = max(rates) if rates else None
+        rows.append(row)
+
+    def largest(key: str) -> float | None:
+        ok = [row["height_cm"] for row in rows if row[key] is not None and row[key] >= COPES_RATE]
+        return max(ok) if ok else None
+
+    return {
+        "rows": rows,
+        "learned_copes_cm": largest("learned_mean"),
+        "pd_copes_cm": largest("pd"),
+        "threshold": COPES_RATE,
+    }
+
+
+# --------------------------------------------------------------------------- adaptivity
+def adaptivity(run: Run, change_min: float, window_min: float = 5.0) -> dict[str, Any]:
+    """Level before the ramp, the drop after it, and the time to recover (min after the change)."""
+    before = [r for r in run.curve if change_min - window_min <= r["learning_time_min"] < change_min]
+    after = [r for r in run.curve if r["learning_time_min"] >= change_min]
+    out: dict[str, Any] = {
+        "run_id": run.run_id,
+        "seed": run.seed,
+        "before_footsteps": None,
+        "before_return": None,
+        "after_min_footsteps": None,
+        "after_min_return": None,
+        "recovery_min": None,
+        "walked_before": False,
+    }
+    if not before or not after:
+        return out
+    level = statistics.fmean(r["footsteps"] for r in before)
+    level_ret = statistics.fmean(r["return"] for r in before)
+    early = [r for r in after if r["learning_time_min"] < change_min + window_min] or after[:1]
+    out |= {
+        "before_footsteps": level,
+        "before_return": level_ret,
+        "after_min_footsteps": min(r["footsteps"] for r in early),
+        "after_min_return": min(r["return"] for r in early),
+        "walked_before": level >= FULL_FOOTSTEPS - 1e-9,
+    }
+    if out["after_min_footsteps"] >= level - 1e-9:
+        out["recovery_min"] = 0.0  # no drop
+        return out
+    first_drop = next(k for k, r in enumerate(after) if r["footsteps"] < level - 1e-9)
+    for r in after[first_drop:]:
+        if r["footsteps"] >= level - 1e-9:
+            out["recovery_min"] = r["learning_time_min"] - change_min
+            break
+    return out
+
+
+# --------------------------------------------------------------------------- convergence
+def convergence(run: Run) -> dict[str, Any]:
+    """Performance in successive quarters of a long run (does it drop?)."""
+    if not run.curve:
+        return {"run_id": run.run_id, "quarters": []}
+    end = run.curve[-1]["learning_time_min"]
+    quarters = []
+    for k in range(4):
+        lo, hi = end * k / 4, end * (k + 1) / 4
+        rows = [r for r in run.curve if lo <= r["learning_time_min"] <= hi]
+        walk = [r for r in rows if r["footsteps"] >= FULL_FOOTSTEPS]
+        cots = [r["cost_of_transport"] for r in walk if r["cost_of_transport"] is not None]
+        quarters.append(
+            {
+                "from_min": lo,
+                "to_min": hi,
+                "tests": len(rows),
+                "walking_fraction": len(walk) / len(rows) if rows else None,
+                "speed": statistics.fmean(r["hip_speed_mps"] for r in walk) if walk else None,
+                "cot": statistics.fmean(cots) if cots else None,
+                "return": statistics.fmean(r["return"] for r in rows) if rows else None,
+            }
+        )
+    return {"run_id": run.run_id, "problem": run.problem, "hours": end / 60.0, "quarters": quarters}
+
+
+def finite(x: Any) -> bool:
+    """True for a finite number."""
+    return isinstance(x, int | float) and math.isfinite(x)

@@ -1,0 +1,440 @@
+"""Write the reproduction report: Markdown, PNG figures and the best walkers' policy files.
+
+``build_report(OUT)`` reads ``OUT/manifest.json`` and the finished runs under
+``OUT/runs`` and writes ``OUT/report/report.md`` (tables, figures, the configs
+and software versions), the figures beside it, and ``OUT/best/<problem>/``
+(the best walkers' policy files with their scores). It can be rerun at any
+time, also on a partly finished sweep: missing runs are reported as missing.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import shutil
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+import mujoco
+import numba
+import numpy as np
+
+from metawalker import __version__
+from metawalker.experiments.store import ResultsStore
+from metawalker.learning.runs import write_json_atomic, write_text_atomic
+from metawalker.report import analysis, paper, plots
+
+BEST_PER_PROBLEM = 3
+
+
+def _f(x: Any, fmt: str = ".3f") -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, float) and not np.isfinite(x):
+        return "-"
+    return format(x, fmt)
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _by_problem(runs: list[analysis.Run]) -> dict[str, list[analysis.Run]]:
+    groups: dict[str, list[analysis.Run]] = defaultdict(list)
+    for r in runs:
+        groups[r.problem].append(r)
+    return dict(groups)
+
+
+class _Report:
+    def __init__(self, out: Path) -> None:
+        self.out = out
+        self.dir = out / "report"
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.parts: list[str] = []
+        self.figures: list[str] = []
+        self.results: dict[str, Any] = {}
+
+    def add(self, text: str) -> None:
+        self.parts.append(text.rstrip() + "\n")
+
+    def figure(self, path: Path, caption: str) -> None:
+        self.figures.append(path.name)
+        self.add(f"![{caption}]({path.name})\n\n*{caption}*")
+
+
+def _learning_curves(rep: _Report, name: str, runs: list[analysis.Run]) -> None:
+    groups = _by_problem(runs)
+    rep.figure(
+        plots.learning_curves(
+            groups,
+            "footsteps",
+            rep.dir / f"{name}_footsteps.png",
+            ylabel="test-run footsteps",
+            title="Footsteps in the test runs",
+        ),
+        "Test-run footsteps against learning time: mean over seeds (line), 25-75 % of the seeds "
+        "(band). The paper's Fig. 5 averages 50 seeds per problem.",
+    )
+    rep.figure(
+        plots.learning_curves(
+            groups,
+            "hip_speed_mps",
+            rep.dir / f"{name}_speed.png",
+            walking_only=True,
+            ylabel="hip speed (m/s)",
+            title="Hip speed of 16-footstep test runs",
+            paper_lines={k: v[0] for k, v in paper.TABLE_II.items()},
+        ),
+        "Average hip speed of the test runs that walked 16 footsteps (mean over the seeds walking "
+        "at that time); dotted: the paper's Table II average for the problem.",
+    )
+    rep.figure(
+        plots.learning_curves(
+            groups,
+            "cost_of_transport",
+            rep.dir / f"{name}_cot.png",
+            walking_only=True,
+            ylabel="cost of transport",
+            title="Cost of transport of 16-footstep test runs",
+            paper_lines={k: v[2] for k, v in paper.TABLE_II.items()},
+        ),
+        "Specific cost of transport of the walking test runs; dotted: the paper's Table II average.",
+    )
+
+
+def _table2(rep: _Report, runs: list[analysis.Run]) -> None:
+    rows, data = [], {}
+    for problem, group in _by_problem(runs).items():
+        t = analysis.table2_row(group)
+        data[problem] = t
+        p = paper.TABLE_II.get(problem, (None,) * 4)
+        rows.append(
+            [
+                paper.PROBLEM_TITLES.get(problem, problem),
+                f"{t['converged']}/{t['seeds']}",
+                f"{_f(t['avg_speed'])} ({_f(p[0])})",
+                f"{_f(t['max_speed'])} ({_f(p[1])})",
+                f"{_f(t['avg_cot'])} ({_f(p[2])})",
+                f"{_f(t['min_cot'])} ({_f(p[3])})",
+            ]
+        )
+    rep.results["table2"] = data
+    rep.add(
+        _table(
+            [
+                "optimization on",
+                "converged / seeds",
+                "avg speed [m/s] (paper)",
+                "max speed [m/s] (paper)",
+                "avg CoT (paper)",
+                "min CoT (paper)",
+            ],
+            rows,
+        )
+    )
+    rep.add(
+        "A run has *converged* when its final test run walks 16 footsteps; its speed and cost of "
+        "transport are the means over its 16-footstep test runs in the last quarter of its learning "
+        f"time. The paper: {paper.SEEDS} seeds per problem; {paper.COT_FAILURES}."
+    )
+
+
+def _learning_speed(rep: _Report, runs: list[analysis.Run]) -> None:
+    rows, data = [], {}
+    for problem, group in _by_problem(runs).items():
+        s = analysis.learning_speed(group)
+        data[problem] = s
+        rows.append(
+            [
+                paper.PROBLEM_TITLES.get(problem, problem),
+                f"{s['walked']}/{s['runs']}",
+                _f(s.get("median"), ".1f"),
+                f"{_f(s.get('q1'), '.1f')} - {_f(s.get('q3'), '.1f')}",
+                f"{_f(s.get('min'), '.1f')} - {_f(s.get('max'), '.1f')}",
+                str(s.get("under_3", 0)),
+                str(s.get("under_30", 0)),
+                str(s["failures"]),
+            ]
+        )
+    rep.results["learning_speed"] = data
+    rep.add(
+        _table(
+            [
+                "problem",
+                "walked",
+                "median [min]",
+                "quartiles [min]",
+                "range [min]",
+                "< 3 min",
+                "< 30 min",
+                "never walked",
+            ],
+            rows,
+        )
+    )
+    rep.add(
+        f"Simulated learning minutes to the first 16-footstep test run. The paper: {paper.LEARNING_SPEED}."
+    )
+
+
+def _ranking(rep: _Report, runs: list[analysis.Run]) -> None:
+    best_root = rep.out / "best"
+    data = {}
+    for problem, group in _by_problem(runs).items():
+        ranked = analysis.ranking(group)
+        data[problem] = ranked
+        key = analysis.OBJECTIVES[problem][0]
+        rows = [
+            [
+                str(r["rank"]),
+                str(r["seed"]),
+                r["run_id"],
+                _f(r["speed"]),
+                _f(r["cot"]),
+                _f(r["return"], ".1f"),
+            ]
+            for r in ranked[:5]
+        ]
+        rep.add(
+            f"**{paper.PROBLEM_TITLES.get(problem, problem)}**, ranked on {key} "
+            f"({len(ranked)} converged walkers; top 5):\n"
+        )
+        rep.add(_table(["rank", "seed", "run", "speed [m/s]", "CoT", "return"], rows))
+        folder = best_root / problem
+        if folder.exists():
+            shutil.rmtree(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        for r in ranked[:BEST_PER_PROBLEM]:
+            src = rep.out / "runs" / r["run_id"] / "policy.npz"
+            if src.is_file():
+                shutil.copyfile(src, folder / f"rank{r['rank']}-seed{r['seed']}.npz")
+        write_json_atomic(folder / "ranking.json", ranked)
+    rep.results["ranking"] = {p: [r["run_id"] for r in v[:BEST_PER_PROBLEM]] for p, v in data.items()}
+    rep.add(
+        f"The best {BEST_PER_PROBLEM} walkers of each problem are copied to `best/<problem>/` "
+        "(policy files, with `ranking.json`): the candidates to download into the robot. Run one "
+        "with `metawalker simulate --controller best/<problem>/rank1-seedN.npz --animate walk.gif`."
+    )
+
+
+def _robustness(rep: _Report, runs: list[analysis.Run]) -> None:
+    rob = analysis.robustness(runs)
+    rep.results["robustness"] = {k: v for k, v in rob.items() if k != "rows"} | {
+        "rows": [{k: v for k, v in r.items()} for r in rob["rows"]]
+    }
+    if not rob["rows"]:
+        rep.add("No finished robustness runs yet.")
+        return
+    rep.figure(
+        plots.robustness_plot(rob, rep.dir / "robustness.png"),
+        "Success rate (16 footsteps) on fixed random tile floors: learned walkers, each having "
+        "learned on floors of that height, against Meta's PD controller on the same floors.",
+    )
+    rows = [
+        [
+            _f(r["height_cm"], "g"),
+            f"{r['learned_walked']}/{r['learned_runs']}",
+            _f(r["learned_mean"], ".2f"),
+            _f(r["learned_best"], ".2f"),
+            _f(r["pd"], ".2f"),
+        ]
+        for r in rob["rows"]
+    ]
+    rep.add(
+        _table(
+            [
+                "max tile height [cm]",
+                "learned to walk",
+                "learned: mean success",
+                "learned: best seed",
+                "PD: success",
+            ],
+            rows,
+        )
+    )
+    rep.add(
+        f"Largest height coped with (success rate >= {rob['threshold']:.0%}): learned "
+        f"{_f(rob['learned_copes_cm'], 'g')} cm, PD {_f(rob['pd_copes_cm'], 'g')} cm. The paper: learning "
+        f"copes up to {paper.ROBUSTNESS_CM:g} cm, slightly better than the real robot with its PD controller."
+    )
+
+
+def _ramp(rep: _Report, exp: dict[str, Any], runs: list[analysis.Run]) -> None:
+    change = float(exp["experiment"]["flat_minutes"])
+    groups: dict[float, list[analysis.Run]] = defaultdict(list)
+    for r in runs:
+        slope = float(r.config["terrain_changes"][0]["terrain"].split(":")[1])
+        groups[slope].append(r)
+    if not groups:
+        rep.add("No finished ramp runs yet.")
+        return
+    rep.figure(
+        plots.ramp_plot(dict(groups), change, rep.dir / "ramp.png"),
+        "Learning curves through the appearance of the ramp (dashed line): mean and 25-75 % band.",
+    )
+    rows, data = [], {}
+    for slope in sorted(groups):
+        ad = [analysis.adaptivity(r, change) for r in groups[slope]]
+        data[slope] = ad
+        walked = [a for a in ad if a["walked_before"]]
+        rec = [a["recovery_min"] for a in walked if a["recovery_min"] is not None]
+        dropped = [
+            a
+            for a in walked
+            if a["after_min_footsteps"] is not None and a["after_min_footsteps"] < a["before_footsteps"]
+        ]
+        rows.append(
+            [
+                f"{slope:+g}",
+                f"{len(walked)}/{len(ad)}",
+                _f(np.mean([a["before_footsteps"] for a in walked]) if walked else None, ".1f"),
+                _f(np.mean([a["after_min_footsteps"] for a in walked]) if walked else None, ".1f"),
+                f"{len(dropped)}/{len(walked)}",
+                _f(float(np.median(rec)) if rec else None, ".1f"),
+                f"{len(rec)}/{len(walked)}",
+            ]
+        )
+    rep.results["ramp"] = {str(k): v for k, v in data.items()}
+    rep.add(
+        _table(
+            [
+                "slope [deg]",
+                "walking before",
+                "footsteps before",
+                "lowest after",
+                "dropped",
+                "median recovery [min]",
+                "recovered",
+            ],
+            rows,
+        )
+    )
+    rep.add(
+        "Before: mean test-run footsteps over the 5 minutes before the ramp appears; lowest after: the "
+        "lowest in the 5 minutes after; recovery: learning minutes from the change to the first test "
+        "run back at the level before (0 when there was no drop). Only runs that walked before the "
+        "change are counted."
+    )
+
+
+def _convergence(rep: _Report, runs: list[analysis.Run]) -> None:
+    if not runs:
+        rep.add("No finished long runs yet.")
+        return
+    rep.figure(
+        plots.convergence_plot(runs, rep.dir / "convergence.png"),
+        "Long learning runs: every test run (dots), footsteps smoothed over 15 tests (line).",
+    )
+    rows, data = [], {}
+    for r in runs:
+        c = analysis.convergence(r)
+        data[r.problem] = c
+        for k, q in enumerate(c["quarters"]):
+            rows.append(
+                [
+                    paper.PROBLEM_TITLES.get(r.problem, r.problem),
+                    f"Q{k + 1}",
+                    f"{q['from_min'] / 60:.1f}-{q['to_min'] / 60:.1f} h",
+                    _f(q["walking_fraction"], ".2f"),
+                    _f(q["speed"]),
+                    _f(q["cot"]),
+                ]
+            )
+    rep.results["convergence"] = data
+    rep.add(_table(["problem", "quarter", "time", "walking test runs", "speed [m/s]", "CoT"], rows))
+    rep.add(f"The paper: runs of {paper.CONVERGENCE_HOURS:g} simulated hours showed no performance drop.")
+
+
+def versions() -> dict[str, str]:
+    """Software versions and machine behind the report."""
+    from metawalker.benchmarks import machine_info
+
+    info = machine_info()
+    return {
+        "metawalker": __version__,
+        "python": platform.python_version(),
+        "mujoco": mujoco.__version__,
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "matplotlib": matplotlib.__version__,
+        "platform": platform.platform(),
+        "cpu": str(info["cpu"]),
+        "cores": str(info["cores"]),
+    }
+
+
+def build_report(out: str | Path) -> Path:
+    """Write ``report/report.md`` (and figures, ``best/``) for the results folder ``out``."""
+    out = Path(out)
+    manifest_path = out / "manifest.json"
+    if not manifest_path.is_file():
+        raise FileNotFoundError(
+            f"{out} has no manifest.json: run 'metawalker reproduce' or 'metawalker sweep' into it first"
+        )
+    manifest = json.loads(manifest_path.read_text())
+    store = ResultsStore(out)
+    rep = _Report(out)
+    rep.add(f"# metawalker reproduction report ({manifest.get('mode', '?')})\n")
+    rep.add(
+        "Schuitema, Hobbelen, Jonker, Wisse, Karssen (2005), *Using a controller based on reinforcement "
+        "learning for a passive dynamic walking robot*, reproduced on the metawalker MuJoCo model of Meta. "
+        "Our numbers first, the paper's in parentheses."
+    )
+    sweeps = manifest.get("sweeps", [])
+    if sweeps:
+        wall = sum(s.get("wall_s", 0.0) for s in sweeps)
+        runs_done = sum(len(s.get("finished", [])) for s in sweeps)
+        sim_min = sum(s.get("simulated_minutes", 0.0) for s in sweeps)
+        workers = sweeps[-1].get("workers") or 1
+        rep.add(
+            f"Sweeps: {runs_done} runs, {sim_min:,.0f} simulated minutes in {wall / 60:.1f} wall minutes "
+            f"on {workers} worker(s) ({sweeps[-1].get('backend', 'local')} backend): "
+            f"{runs_done / (wall / 3600) if wall else 0:.0f} runs per hour, "
+            f"{sim_min * 60 / wall / workers if wall else 0:.0f}x real time per worker."
+        )
+    failures = store.failures()
+    for exp in manifest["experiments"]:
+        runs = analysis.load_runs(out, exp["run_ids"])
+        missing = len(exp["run_ids"]) - len(runs)
+        rep.add(f"\n## {exp['name']}: {exp['description']}\n")
+        rep.add(
+            f"`configs/{exp['file']}`, {len(runs)} of {len(exp['run_ids'])} runs finished"
+            + (f" ({missing} missing or failed)" if missing else "")
+            + "."
+        )
+        name, kind = exp["name"], exp["kind"]
+        if kind == "robustness":
+            _robustness(rep, runs)
+        elif kind == "ramp":
+            _ramp(rep, exp, runs)
+        elif name == "convergence":
+            _convergence(rep, runs)
+        elif name == "fig5":
+            _learning_curves(rep, name, runs)
+            rep.add("\n### Learning speed\n")
+            _learning_speed(rep, runs)
+        elif name == "table2":
+            _table2(rep, runs)
+            rep.add("\n### Ranking\n")
+            _ranking(rep, runs)
+        else:
+            _learning_curves(rep, name, runs)
+            _table2(rep, runs)
+            _learning_speed(rep, runs)
+            _ranking(rep, runs)
+    if failures:
+        rep.add("\n## Failed runs\n")
+        rep.add(_table(["run", "error"], [[k, v.get("error", "")] for k, v in sorted(failures.items())]))
+    rep.add("\n## Configuration and software\n")
+    rep.add(_table(["", "version"], [[k, v] for k, v in versions().items()]))
+    for exp in manifest["experiments"]:
+        rep.add(f"\n`configs/{exp['file']}`:\n\n```toml\n{exp['config_text'].rstrip()}\n```")
+    text = "\n".join(rep.parts)
+    write_text_atomic(rep.dir / "report.md", text)
+    write_json_atomic(rep.dir / "results.json", rep.results)
+    return rep.dir / "report.md"

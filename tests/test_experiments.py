@@ -1,0 +1,316 @@
+"""Experiments: config validation, sweeps (resume, failures, worker deaths), backends, analysis."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from metawalker.configtools import ConfigError
+from metawalker.experiments import backends as backends_module
+from metawalker.experiments.backends import LocalBackend, RayBackend
+from metawalker.experiments.config import load_experiment
+from metawalker.experiments.plan import PAPER_EXPERIMENTS, packaged_configs, plan, tasks_for
+from metawalker.experiments.run import paper_paths, run_experiments
+from metawalker.experiments.store import ResultsStore
+from metawalker.experiments.sweep import run_sweep
+from metawalker.report import analysis
+
+TINY = """
+[experiment]
+name = "tiny"
+kind = "learning"
+problems = ["walk"]
+seeds = {seeds}
+minutes = {minutes}
+"""
+
+
+def _tiny(tmp_path: Path, seeds: int = 3, minutes: float = 0.2, name: str = "tiny.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(TINY.format(seeds=seeds, minutes=minutes))
+    return path
+
+
+# --------------------------------------------------------------------------- configs
+@pytest.mark.parametrize("name", PAPER_EXPERIMENTS)
+@pytest.mark.parametrize("mode", ["default", "quick", "full"])
+def test_the_paper_configs_load(name: str, mode: str) -> None:
+    loaded = load_experiment(packaged_configs() / f"{name}.toml", mode)
+    assert loaded.experiment.name == name
+    assert tasks_for(loaded)
+
+
+def test_fig5_and_table2_share_their_runs() -> None:
+    tasks, manifest = plan(paper_paths(), "full")
+    by_name = {e["name"]: e["run_ids"] for e in manifest["experiments"]}
+    assert by_name["fig5"] == by_name["table2"]
+    assert len(by_name["fig5"]) == 3 * 50
+    assert len({t.run_id for t in tasks}) < len(tasks)
+
+
+@pytest.mark.parametrize(
+    ("text", "path"),
+    [
+        ('[experiment]\nname = "x"\nsedes = 3\n', "x.toml: experiment.sedes: unknown key"),
+        ('[experiment]\nname = "x"\nseeds = "many"\n', "x.toml: experiment.seeds:"),
+        ('[experiment]\nname = "x"\nminutes = -5\n', "x.toml: experiment.minutes: must be > 0"),
+        ('[experiment]\nname = "x"\nproblems = ["walk", "fly"]\n', "x.toml: experiment.problems[1]:"),
+        ('[experiment]\nname = "x"\n[quick]\nseeds = 0\n', "x.toml: quick.seeds:"),
+        ('[experiment]\nname = "x"\nkind = "robustness"\n', "x.toml: experiment.heights_cm:"),
+        (
+            '[experiment]\nname = "x"\nkind = "robustness"\nheights_cm = [1, 50]\n',
+            "x.toml: experiment.heights_cm[1]:",
+        ),
+        ('[experiment]\nname = "x"\n[run]\ncontrol_hz = "fast"\n', "x.toml: run.control_hz:"),
+        ('[experiment]\nname = "x"\n[run.learner]\nalpha = 7\n', "x.toml: run.learner.alpha:"),
+        ('[experiment]\nname = "x"\n[run.tiles]\ntable_size = 3\n', "x.toml: run.tiles.table_size:"),
+        ('[experiment]\nname = "x"\n[runs]\n', "x.toml: runs: unknown table"),
+        ("[experiment\n", "x.toml: not valid TOML"),
+    ],
+)
+def test_config_errors_name_the_key_path(tmp_path: Path, text: str, path: str) -> None:
+    f = tmp_path / "x.toml"
+    f.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_experiment(f, "quick")
+    assert str(info.value).startswith(path), str(info.value)
+
+
+def test_overrides_apply_and_are_validated(tmp_path: Path) -> None:
+    f = _tiny(tmp_path)
+    assert load_experiment(f, overrides={"seeds": 1}).experiment.seed_list == [0]
+    with pytest.raises(ConfigError, match=r"overrides\.seeds"):
+        load_experiment(f, overrides={"seeds": -1})
+
+
+# --------------------------------------------------------------------------- sweeps
+def _finished(out: Path) -> dict[str, bytes]:
+    return {
+        p.name: (p / "task.json").read_bytes()
+        for p in (out / "runs").iterdir()
+        if (p / "task.json").is_file()
+    }
+
+
+def test_a_killed_sweep_resumes_without_losing_or_redoing_runs(tmp_path: Path) -> None:
+    cfg = _tiny(tmp_path, seeds=6, minutes=0.3)
+    out = tmp_path / "out"
+    cmd = [
+        sys.executable,
+        "-m",
+        "metawalker.cli",
+        "sweep",
+        str(cfg),
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+        "--json",
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(_finished(out) if (out / "runs").is_dir() else {}) < 2:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its worker, mid-run
+    proc.wait()
+    before = _finished(out)
+    assert 2 <= len(before) < 6
+    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
+    after = _finished(out)
+    assert len(after) == 6
+    for run_id, content in before.items():
+        assert after[run_id] == content  # not done again (task.json carries the wall time)
+    assert not list((out / "runs").glob(".tmp-*"))
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["sweeps"][-1]["skipped"] == len(before)
+    assert (out / "report" / "report.md").is_file()
+
+
+def test_a_run_that_raises_is_recorded_and_the_others_finish(tmp_path: Path, monkeypatch) -> None:
+    tasks, _ = plan([_tiny(tmp_path, seeds=3)], "default")
+    bad = tasks[1].run_id
+    real = backends_module.execute_task
+
+    def flaky(task, folder):
+        if task.run_id == bad:
+            raise RuntimeError("simulated failure")
+        return real(task, folder)
+
+    monkeypatch.setattr(backends_module, "execute_task", flaky)  # the forked workers see it
+    out = tmp_path / "out"
+    outcome = run_sweep(tasks, out, LocalBackend(2), progress=False)
+    assert set(outcome.failed) == {bad}
+    assert "simulated failure" in outcome.failed[bad]
+    store = ResultsStore(out)
+    assert store.finished() == {t.run_id for t in tasks} - {bad}
+    assert "RuntimeError: simulated failure" in store.failures()[bad]["error"]
+    assert "Traceback" in store.failures()[bad]["detail"]
+    # A rerun retries the failed run only.
+    monkeypatch.setattr(backends_module, "execute_task", real)
+    again = run_sweep(tasks, out, LocalBackend(2), progress=False)
+    assert again.finished == [bad] and len(again.skipped) == 2
+    assert not store.failures()
+
+
+def test_a_worker_that_dies_is_recorded_and_the_others_finish(tmp_path: Path, monkeypatch) -> None:
+    tasks, _ = plan([_tiny(tmp_path, seeds=3)], "default")
+    doomed = tasks[0].run_id
+    real = backends_module.execute_task
+
+    def dies(task, folder):
+        if task.run_id == doomed:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return real(task, folder)
+
+    monkeypatch.setattr(backends_module, "execute_task", dies)
+    outcome = run_sweep(tasks, tmp_path / "out", LocalBackend(2), progress=False)
+    assert set(outcome.failed) == {doomed}
+    assert "worker process died" in outcome.failed[doomed]
+    assert len(outcome.finished) == 2
+
+
+def test_ray_backend_gives_the_same_results_as_local(tmp_path: Path) -> None:
+    pytest.importorskip("ray", reason="the ray extra is part of the test dependencies")
+    tasks, _ = plan([_tiny(tmp_path, seeds=2, minutes=0.3)], "default")
+    local = run_sweep(tasks, tmp_path / "local", LocalBackend(2), progress=False)
+    ray_out = run_sweep(tasks, tmp_path / "ray", RayBackend(workers=2), progress=False)
+    assert not local.failed and not ray_out.failed
+    for t in tasks:
+        a, b = tmp_path / "local/runs" / t.run_id, tmp_path / "ray/runs" / t.run_id
+        assert (a / "curve.csv").read_bytes() == (b / "curve.csv").read_bytes()
+        assert (a / "policy.npz").read_bytes() == (b / "policy.npz").read_bytes()
+
+
+# --------------------------------------------------------------------------- analysis
+def _run(
+    problem: str,
+    seed: int,
+    first: float | None,
+    tests: list[tuple[float, int, float, float | None]],
+) -> analysis.Run:
+    curve = [
+        {
+            "learning_runs": 20 * (i + 1),
+            "learning_time_min": t,
+            "footsteps": fs,
+            "hip_speed_mps": v,
+            "cost_of_transport": c,
+            "return": 10.0 * fs,
+            "ended_by": "footsteps",
+            "terrain": "flat",
+        }
+        for i, (t, fs, v, c) in enumerate(tests)
+    ]
+    return analysis.Run(
+        f"{problem}-{seed}",
+        {"kind": "learn", "config": {"problem": problem, "seed": seed}},
+        {"first_walk_minutes": first},
+        curve,
+    )
+
+
+def test_table2_and_learning_speed_from_hand_made_runs() -> None:
+    runs = [
+        # Walks from 10 min; last quarter of 0..40 min = tests at >= 30 min: 0.50 / 0.52 m/s.
+        _run(
+            "cot",
+            0,
+            10.0,
+            [(0.0, 1, 0.1, None), (10.0, 16, 0.40, 0.2), (30.0, 16, 0.50, 0.10), (40.0, 16, 0.52, 0.08)],
+        ),
+        # Walks, last quarter tests: 0.60 (and a non-walking test, ignored).
+        _run(
+            "cot",
+            1,
+            2.0,
+            [(0.0, 1, 0.1, None), (2.0, 16, 0.55, 0.3), (35.0, 4, 0.30, 0.5), (40.0, 16, 0.60, 0.12)],
+        ),
+        # Never walks: a failure to converge.
+        _run("cot", 2, None, [(0.0, 1, 0.1, None), (40.0, 3, 0.2, None)]),
+    ]
+    row = analysis.table2_row(runs)
+    assert row["seeds"] == 3 and row["converged"] == 2 and row["failures"] == 1
+    assert row["avg_speed"] == pytest.approx(((0.50 + 0.52) / 2 + 0.60) / 2)
+    assert row["max_speed"] == pytest.approx(0.60)
+    assert row["avg_cot"] == pytest.approx(((0.10 + 0.08) / 2 + 0.12) / 2)
+    assert row["min_cot"] == pytest.approx(0.09)
+    ls = analysis.learning_speed(runs)
+    assert ls["walked"] == 2 and ls["failures"] == 1
+    assert ls["median"] == pytest.approx(6.0)
+    assert ls["min"] == 2.0 and ls["max"] == 10.0 and ls["under_3"] == 1 and ls["under_30"] == 2
+    ranked = analysis.ranking(runs)  # cot: lower is better
+    assert [r["seed"] for r in ranked] == [0, 1]
+
+
+def test_curves_resample_by_holding_the_latest_test() -> None:
+    run = _run("speed", 0, 1.0, [(1.0, 2, 0.3, 0.4), (3.0, 16, 0.5, 0.2)])
+    grid = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
+    got = analysis.resample(run, grid, "footsteps")
+    assert np.isnan(got[0])
+    np.testing.assert_array_equal(got[1:], [2, 2, 16, 16])
+    walking_speed = analysis.resample(run, grid, "hip_speed_mps", walking_only=True)
+    assert np.isnan(walking_speed[1]) and walking_speed[3] == 0.5
+
+
+def test_adaptivity_measures_drop_and_recovery() -> None:
+    tests = [
+        (25.0, 16, 0.5, 0.1),
+        (28.0, 16, 0.5, 0.1),
+        (31.0, 6, 0.4, 0.2),
+        (33.0, 10, 0.4, 0.2),
+        (36.0, 16, 0.5, 0.1),
+    ]
+    a = analysis.adaptivity(_run("walk", 0, 1.0, tests), change_min=30.0)
+    assert a["before_footsteps"] == 16 and a["after_min_footsteps"] == 6
+    assert a["recovery_min"] == pytest.approx(6.0)
+
+
+# --------------------------------------------------------------------------- reproduce
+def test_reproduce_smoke_writes_every_table_and_plot(tmp_path: Path) -> None:
+    overrides = {
+        "seeds": [9],
+        "minutes": 2.5,
+        "flat_minutes": 2.5,
+        "heights_cm": [0.0, 1.0],
+        "eval_floors": 2,
+        "slopes_deg": [2.0],
+        "problems": ["walk"],
+    }
+    outcome, report = run_experiments(
+        paper_paths(), "quick", tmp_path, LocalBackend(2), progress=False, overrides=overrides
+    )
+    assert not outcome.failed
+    text = report.read_text()
+    for section in (
+        "## fig5",
+        "## table2",
+        "## robustness",
+        "## ramp",
+        "## convergence",
+        "### Learning speed",
+        "### Ranking",
+        "| walk |",
+        "Configuration and software",
+    ):
+        assert section in text, section
+    for png in (
+        "fig5_footsteps.png",
+        "fig5_speed.png",
+        "fig5_cot.png",
+        "robustness.png",
+        "ramp.png",
+        "convergence.png",
+    ):
+        assert (report.parent / png).stat().st_size > 10_000, png
+        assert f"]({png})" in text
+    assert list((tmp_path / "best" / "walk").glob("rank1-seed9.npz"))
+    results = json.loads((report.parent / "results.json").read_text())
+    assert results["table2"]["walk"]["converged"] == 1
