@@ -314,3 +314,21 @@ def test_reproduce_smoke_writes_every_table_and_plot(tmp_path: Path) -> None:
     assert list((tmp_path / "best" / "walk").glob("rank1-seed9.npz"))
     results = json.loads((report.parent / "results.json").read_text())
     assert results["table2"]["walk"]["converged"] == 1
+
+
+def test_compare_smoke_writes_its_table(tmp_path: Path) -> None:
+    pytest.importorskip("stable_baselines3", reason="the deeprl extra is part of the test dependencies")
+    from metawalker.experiments.compare import run_compare
+
+    outcome, report = run_compare(
+        ["walk"], [9], 2.5, ["qlambda", "ppo", "sac"], tmp_path, LocalBackend(2), progress=False
+    )
+    assert not outcome.failed
+    rows = json.loads((tmp_path / "compare.json").read_text())
+    assert {r["algorithm"] for r in rows} == {"qlambda", "ppo", "sac"}
+    q = next(r for r in rows if r["algorithm"] == "qlambda")
+    assert q["walked"] == 1  # seed 9 walks within 2.5 minutes
+    text = report.read_text()
+    assert "| ppo | walk |" in text and "| sac | walk |" in text
+    assert (tmp_path / "compare.png").stat().st_size > 10_000
+    assert (tmp_path / "compare.csv").read_text().startswith("algorithm,")

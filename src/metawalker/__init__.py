@@ -6,3 +6,12 @@ learning controller: Watkins' Q(lambda) on CMAC tile coding.
 """
 
 __version__ = "0.1.0"
+
+
+def _register() -> None:
+    from metawalker.envs import register_envs
+
+    register_envs()
+
+
+_register()

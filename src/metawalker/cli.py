@@ -64,6 +64,11 @@ def _terrain(text: str):
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def _fmt(x: Any, digits: int = 3) -> str:
+    """A number with ``digits`` decimals, or ``-`` for none."""
+    return "-" if x is None else f"{x:.{digits}f}"
+
+
 def _emit(obj: dict[str, Any], as_json: bool, human: Callable[[dict[str, Any]], str]) -> None:
     if as_json:
         print(json.dumps(obj, indent=None, sort_keys=False, default=_json_default))
@@ -325,14 +330,11 @@ def _run_experiments(args: argparse.Namespace, paths: list[Path], mode: str, out
             for problem, row in t2.items():
                 p = TABLE_II.get(problem, (None,) * 4)
 
-                def f(x: Any, d: int = 3) -> str:
-                    return "-" if x is None else f"{x:.{d}f}"
-
                 lines.append(
                     f"  {problem:<10} converged {row['converged']}/{row['seeds']}  "
-                    f"speed avg {f(row['avg_speed'])} ({f(p[0])}) max {f(row['max_speed'])} "
-                    f"({f(p[1])})  CoT avg {f(row['avg_cot'])} ({f(p[2])}) min {f(row['min_cot'])} "
-                    f"({f(p[3])})"
+                    f"speed avg {_fmt(row['avg_speed'])} ({_fmt(p[0])}) max {_fmt(row['max_speed'])} "
+                    f"({_fmt(p[1])})  CoT avg {_fmt(row['avg_cot'])} ({_fmt(p[2])}) "
+                    f"min {_fmt(row['min_cot'])} ({_fmt(p[3])})"
                 )
         ls = r["results"].get("learning_speed", {})
         for problem, row in ls.items():
@@ -378,6 +380,48 @@ def cmd_report(args: argparse.Namespace) -> int:
         raise UsageError(f"metawalker report: {exc}") from None
     print(f"report: {path}")
     return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from metawalker.experiments.compare import ALGORITHMS, run_compare
+
+    algos = [a.strip() for a in args.algos.split(",") if a.strip()]
+    problems = [p.strip() for p in args.problems.split(",") if p.strip()]
+    for a in algos:
+        if a not in ALGORITHMS:
+            raise UsageError(f"metawalker compare: unknown algorithm {a!r}: use {', '.join(ALGORITHMS)}")
+    for p in problems:
+        if p not in ("walk", "cot", "speed", "speed_cot"):
+            raise UsageError(f"metawalker compare: unknown problem {p!r}")
+    if any(a != "qlambda" for a in algos):
+        try:
+            import stable_baselines3  # noqa: F401
+        except ImportError:
+            raise UsageError(
+                "metawalker compare: PPO and SAC need the deeprl extra: "
+                "pip install 'metawalker[deeprl]' (or use --algos qlambda)"
+            ) from None
+    out = Path(args.out) if args.out else Path("results") / "compare"
+    outcome, report = run_compare(
+        problems, list(range(args.seeds)), args.minutes, algos, out, _backend(args), progress=not args.json
+    )
+    rows = json.loads((out / "compare.json").read_text())
+    result = {"report": str(report), "rows": rows, "failed": outcome.failed, "wall_s": outcome.wall_s}
+
+    def human(r: dict[str, Any]) -> str:
+        lines = [f"{'algorithm':<9} {'problem':<10} walked  median-min  final-walking  speed  CoT    wall-s"]
+        for row in r["rows"]:
+            lines.append(
+                f"{row['algorithm']:<9} {row['problem']:<10} {row['walked']}/{row['seeds']:<5} "
+                f"{_fmt(row['first_walk_median_min'], 1):>10}  {row['final_walking']}/{row['seeds']:<12} "
+                f"{_fmt(row['final_speed_mps'], 3):>5}  {_fmt(row['final_cot'], 3):>5}  "
+                f"{_fmt(row['wall_s_mean'], 0):>6}"
+            )
+        lines.append(f"report: {r['report']}")
+        return "\n".join(lines)
+
+    _emit(result, args.json, human)
+    return 0 if not outcome.failed else 1
 
 
 # --------------------------------------------------------------------------- model
@@ -497,7 +541,7 @@ def build_parser() -> argparse.ArgumentParser:
     lp.add_argument("--json", action="store_true", help="print the summary as JSON")
     lp.set_defaults(func=cmd_learn)
 
-    def sweep_args(parser: argparse.ArgumentParser) -> None:
+    def sweep_args(parser: argparse.ArgumentParser, overrides: bool = True) -> None:
         parser.add_argument(
             "--workers",
             type=int,
@@ -509,13 +553,14 @@ def build_parser() -> argparse.ArgumentParser:
         )
         parser.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
         parser.add_argument("--out", metavar="DIR", default=None, help="results folder")
-        parser.add_argument(
-            "--set",
-            action="append",
-            metavar="KEY=VALUE",
-            help="override an [experiment] key in every file, e.g. --set seeds=2 "
-            "(TOML values: --set 'seeds=[0, 5]')",
-        )
+        if overrides:
+            parser.add_argument(
+                "--set",
+                action="append",
+                metavar="KEY=VALUE",
+                help="override an [experiment] key in every file, e.g. --set seeds=2 "
+                "(TOML values: --set 'seeds=[0, 5]')",
+            )
         parser.add_argument("--json", action="store_true", help="print the outcome as JSON, no progress bar")
 
     rp = sub.add_parser("reproduce", help="run the paper's experiments and write the report")
@@ -536,6 +581,19 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--full", action="store_true", help="use the files' [full] settings")
     sweep_args(sw)
     sw.set_defaults(func=cmd_sweep)
+
+    cp = sub.add_parser("compare", help="Q(lambda) beside PPO and SAC on the same robot, rewards and budget")
+    cp.add_argument("--problems", default="walk", help="comma-separated problems (default walk)")
+    cp.add_argument("--seeds", type=_nonneg_int("seeds"), default=3, help="seeds 0..N-1 (default 3)")
+    cp.add_argument(
+        "--minutes",
+        type=_positive_float("minutes"),
+        default=30.0,
+        help="simulated minutes of learning per run (default 30)",
+    )
+    cp.add_argument("--algos", default="qlambda,ppo,sac", help="comma-separated: qlambda, ppo, sac")
+    sweep_args(cp, overrides=False)
+    cp.set_defaults(func=cmd_compare)
 
     rpt = sub.add_parser("report", help="(re)write the report of a results folder")
     rpt.add_argument("results", metavar="DIR", help="a folder written by reproduce or sweep")

@@ -11,6 +11,8 @@ Kinds:
 * ``learn_eval``: a learning session on tiles, then the final policy tested
   greedily on ``eval_floors`` fixed random floors (``evaluation.json``).
 * ``pd_eval``: Meta's PD controller on those same floors (no learning).
+* ``deeprl``: a Stable-Baselines3 learner (``params["algo"]``) on the Gymnasium
+  environment, with the same budget and test protocol.
 
 :func:`execute_task` writes a task's files into a folder; the sweep moves the
 folder into place atomically.
@@ -34,7 +36,7 @@ from metawalker.learning.runs import RunConfig, learn, make_walker, write_json_a
 from metawalker.robot.terrain import TileTerrain
 from metawalker.sim.episode import run_controller
 
-TASK_KINDS = ("learn", "learn_eval", "pd_eval")
+TASK_KINDS = ("learn", "learn_eval", "pd_eval", "deeprl")
 
 
 @dataclass(frozen=True)
@@ -148,6 +150,10 @@ def execute_task(task: Task, folder: Path) -> None:
             task.params["eval_seed"],
         )
         write_json_atomic(folder / "evaluation.json", ev | {"controller": "pd"})
+    elif task.kind == "deeprl":
+        from metawalker.experiments.deeprl import learn_deeprl
+
+        learn_deeprl(task.config, task.params["algo"], folder)
     elif task.kind != "learn":
         raise ValueError(f"unknown task kind {task.kind!r}")
     wall = time.perf_counter() - t0

@@ -361,7 +361,16 @@ def learn(
         # A closing test run, so the summary describes the final policy.
         curve.append(session.test_run(len(curve)))
     wall = time.perf_counter() - wall0
-    summary = summarize(config, curve, session, wall, interrupted, origin)
+    summary = summarize(
+        config,
+        curve,
+        session.learning_time_s,
+        session.learning_runs,
+        wall,
+        interrupted=interrupted,
+        origin=origin,
+        blowups=session.blowups,
+    )
     result = LearnResult(config, agent, curve, summary, session.learning_time_s, session.learning_runs)
     if out_dir is not None:
         from metawalker.learning.policyfile import save_policy
@@ -384,12 +393,15 @@ def first_walk_minutes(curve: list[TestResult], footsteps: int) -> float | None:
 def summarize(
     config: RunConfig,
     curve: list[TestResult],
-    session: _Session,
+    learning_time_s: float,
+    learning_runs: int,
     wall_s: float,
-    interrupted: bool,
-    origin: dict[str, Any] | None,
+    *,
+    interrupted: bool = False,
+    origin: dict[str, Any] | None = None,
+    blowups: int = 0,
 ) -> dict[str, Any]:
-    """The summary of a session (``summary.json``)."""
+    """The summary of a learning session (``summary.json``), whatever the learner."""
     final = curve[-1]
     walking = [r for r in curve if r.footsteps >= config.max_footsteps]
     speeds = [r.hip_speed_mps for r in walking]
@@ -400,8 +412,8 @@ def summarize(
         "terrain": config.terrain,
         "control_hz": config.control_hz,
         "minutes": config.minutes,
-        "learning_time_min": session.learning_time_s / 60.0,
-        "learning_runs": session.learning_runs,
+        "learning_time_min": learning_time_s / 60.0,
+        "learning_runs": learning_runs,
         "test_runs": len(curve),
         "first_walk_minutes": first_walk_minutes(curve, config.max_footsteps),
         "final": {
@@ -414,9 +426,9 @@ def summarize(
         "walking_tests": len(walking),
         "best_hip_speed_mps": max(speeds) if speeds else None,
         "best_cost_of_transport": min(cots) if cots else None,
-        "blowups": session.blowups,
+        "blowups": blowups,
         "wall_time_s": wall_s,
-        "real_time_factor": (session.learning_time_s - 0.0) / wall_s if wall_s > 0 else None,
+        "real_time_factor": learning_time_s / wall_s if wall_s > 0 else None,
         "interrupted": interrupted,
         "from": origin,
         "metawalker": __version__,

@@ -152,3 +152,25 @@ def _smooth(x: np.ndarray, k: int = 15) -> np.ndarray:
     kernel = np.ones(k) / k
     padded = np.concatenate([np.full(k // 2, x[0]), x, np.full(k - 1 - k // 2, x[-1])])
     return np.convolve(padded, kernel, mode="valid")
+
+
+def compare_plot(groups: dict[str, list[Run]], path: Path) -> Path:
+    """Test-run footsteps against simulated learning time, one line per algorithm and problem."""
+    fig, ax = plt.subplots(figsize=(7.0, 4.2))
+    styles = {"qlambda": "-", "ppo": "--", "sac": ":"}
+    for label, runs in sorted(groups.items()):
+        algo, problem = label.split(": ")
+        grid = _grid(runs)
+        c = mean_curve(runs, grid, "footsteps")
+        color = COLORS.get(problem)
+        ax.plot(
+            grid, c["mean"], styles.get(algo, "-"), color=color, lw=2, label=f"{label} ({len(runs)} seeds)"
+        )
+        ax.fill_between(grid, c["q1"], c["q3"], color=color, alpha=0.08, lw=0)
+    ax.set_ylim(0, FULL_FOOTSTEPS + 0.5)
+    ax.set_xlabel("learning time (simulated minutes)")
+    ax.set_ylabel("test-run footsteps")
+    ax.set_title("Q(lambda) (solid), PPO (dashed), SAC (dotted)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    return _save(fig, path)

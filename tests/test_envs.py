@@ -1,0 +1,143 @@
+"""The Gymnasium environment: API compliance, determinism, rewards, observations."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import metawalker  # noqa: F401 - registers the environments
+from metawalker.envs import DISCRETE_ENV_ID, ENV_ID
+from metawalker.envs.meta import FULL_OBSERVATION, MetaEnv
+from metawalker.learning.trainers import PROBLEMS
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize(
+    ("env_id", "kwargs"),
+    [
+        (ENV_ID, {}),
+        (ENV_ID, {"observation": "symmetric", "problem": "cot"}),
+        (DISCRETE_ENV_ID, {}),
+        (ENV_ID, {"terrain": "tiles:1", "render_mode": "rgb_array"}),
+    ],
+)
+def test_check_env_passes(env_id: str, kwargs: dict) -> None:
+    env = gym.make(env_id, **kwargs)
+    check_env(env.unwrapped, skip_render_check=False)
+    env.close()
+
+
+def test_spaces() -> None:
+    env = gym.make(ENV_ID)
+    assert env.action_space.shape == (1,) and env.action_space.high[0] == 8.0
+    assert env.observation_space.shape == (len(FULL_OBSERVATION),)
+    d = gym.make(DISCRETE_ENV_ID)
+    assert d.action_space.n == 60
+    assert gym.make(ENV_ID, observation="symmetric").observation_space.shape == (6,)
+
+
+def _rollout(env: gym.Env, seed: int, steps: int = 200) -> np.ndarray:
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(0)
+    rows = [obs]
+    for _ in range(steps):
+        obs, r, term, trunc, _ = env.step(env.action_space.sample() * 0 + rng.uniform(-8, 8, size=1))
+        rows.append(np.append(obs, r))
+        if term or trunc:
+            obs, _ = env.reset()
+    return np.concatenate([np.ravel(r) for r in rows])
+
+
+def test_reset_with_a_seed_is_deterministic() -> None:
+    kwargs = {"terrain": "tiles:1", "reset_noise_scale": 0.02}
+    a = _rollout(gym.make(ENV_ID, **kwargs), seed=5)
+    b = _rollout(gym.make(ENV_ID, **kwargs), seed=5)
+    c = _rollout(gym.make(ENV_ID, **kwargs), seed=6)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+@pytest.mark.parametrize("problem", PROBLEMS)
+def test_info_parts_sum_to_the_reward(problem: str) -> None:
+    env = gym.make(ENV_ID, problem=problem, observation="symmetric")
+    obs, _ = env.reset(seed=0)
+    seen_footstep = False
+    for _ in range(300):
+        tau = 6.0 * np.tanh(2.0 * (0.6 - (obs[0] - obs[2])) - 0.3 * (obs[1] - obs[3]))  # a PD-like policy
+        obs, reward, term, trunc, info = env.step(np.array([tau], dtype=np.float32))
+        parts = sum(info[f"reward_{k}"] for k in ("footstep", "work", "time", "backward"))
+        assert reward == pytest.approx(parts, abs=1e-12)
+        seen_footstep |= info["reward_footstep"] > 0
+        if term or trunc:
+            break
+    assert seen_footstep
+
+
+def test_observation_matches_the_walker_state() -> None:
+    env = MetaEnv()
+    obs, _ = env.reset(seed=0)
+    for _ in range(12):  # into the first swing, the left leg still standing
+        obs, *_ = env.step(np.array([2.0], dtype=np.float32))
+    s = env.walker.state()
+    assert obs[0] == pytest.approx(s.body_angle)
+    assert tuple(obs[1:3]) == pytest.approx(s.thigh_angles)
+    assert tuple(obs[3:5]) == pytest.approx(s.knee_angles)
+    assert tuple(obs[8:10]) == pytest.approx(s.thigh_rates)
+    assert obs[14] == pytest.approx(s.hip_xz[1] - env.walker.floor_height_at(s.hip_xz[0]))
+    assert obs[15] == pytest.approx(s.hip_velocity_xz[0])
+    assert tuple(obs[16:18]) == tuple(float(x) for x in s.foot_switches)
+    assert obs[18] == (1.0 if s.stance == "R" else 0.0)
+    sym = MetaEnv(observation="symmetric")
+    sym_obs, _ = sym.reset(seed=0)
+    np.testing.assert_array_equal(sym_obs, sym.walker.obs)
+
+
+def test_symmetric_actions_are_mirrored_onto_the_motor() -> None:
+    env = MetaEnv(observation="symmetric")
+    env.reset(seed=0)
+    env.step(np.array([3.0], dtype=np.float32))
+    assert env.walker.data.ctrl[0] == pytest.approx(3.0)  # left leg stands at the start
+    raw = MetaEnv()
+    raw.reset(seed=0)
+    raw.step(np.array([3.0], dtype=np.float32))
+    assert raw.walker.data.ctrl[0] == pytest.approx(3.0)
+
+
+def test_episode_ends() -> None:
+    env = gym.make(ENV_ID)
+    env.reset(seed=0)
+    while True:
+        _, _, term, trunc, info = env.step(np.array([0.0], dtype=np.float32))
+        if term or trunc:
+            break
+    assert term and info["event"] == "fall"
+    pd = MetaEnv(observation="symmetric", max_footsteps=3)
+    obs, _ = pd.reset(seed=0)
+    while True:
+        tau = float(np.clip(20 * (0.6 - (obs[0] - obs[2])) - 3 * (obs[1] - obs[3]), -8, 8))
+        obs, _, term, trunc, info = pd.step(np.array([tau], dtype=np.float32))
+        if term or trunc:
+            break
+    assert trunc and not term and info["footsteps"] == 3
+
+
+def test_render_gives_frames() -> None:
+    env = gym.make(ENV_ID, render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (320, 480, 3) and frame.dtype == np.uint8
+    assert frame.std() > 5
+
+
+def test_bad_arguments_are_refused() -> None:
+    for kwargs in (
+        {"problem": "dance"},
+        {"observation": "pixels"},
+        {"render_mode": "human"},
+        {"terrain": "lava"},
+        {"control_hz": 30.0},
+    ):
+        with pytest.raises(ValueError):
+            MetaEnv(**kwargs)
