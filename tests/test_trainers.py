@@ -1,4 +1,4 @@
-"""The trainer's reward schemes against SPEC section 5."""
+"""The trainer's reward schemes against the paper's reward constants (sections III-E to III-H)."""
 
 from __future__ import annotations
 

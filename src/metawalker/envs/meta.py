@@ -112,7 +112,7 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Rewards
 
-    The trainer of ``problem`` (SPEC section 5; ``docs/learner.md``)::
+    The trainer of ``problem`` (the paper, sections III-E to III-H; ``docs/learner.md``)::
 
         reward = footstep + work + time + backward
 

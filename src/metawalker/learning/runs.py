@@ -317,7 +317,7 @@ def learn(
     progress: Callable[[float, TestResult | None], None] | None = None,
     origin: dict[str, Any] | None = None,
 ) -> LearnResult:
-    """Run one learning session of ``config.minutes`` simulated minutes.
+    """Run one learning session: ``config.minutes`` simulated minutes of learning runs.
 
     :param config: the session.
     :param initial_weights: continue from these weights (a loaded policy).

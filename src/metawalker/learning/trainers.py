@@ -2,7 +2,7 @@
 
 The trainer is separate from the learner (the paper's Fig. 3): it turns each
 control step's events and measures into a reward. A scheme is data: the five
-constants below, one table for all problems (SPEC section 5).
+constants below, one table for all problems (the paper, sections III-E to III-H).
 
 =============  ==================  =============  ==========  ===================
 problem        footstep            motor work     time        hip moves backward

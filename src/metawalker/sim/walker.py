@@ -69,7 +69,7 @@ class GaitLogic:
     :param knee_flexed_rad: flexion after which a released knee re-latches on
         reaching straight again (rad). *[choice]*
     :param min_step_length_m: a heel strike needs the landing foot at least this far
-        ahead of the stance foot (m). *[choice]*, see FINDINGS in ``docs/model.md``.
+        ahead of the stance foot (m). *[choice]*, see ``docs/model.md``.
     :param max_hip_angle_rad: a heel strike with a larger angle between the thighs
         is not counted as a footstep (the paper's 1.2 rad rule).
     :param knee_release_delay_s: delay between heel strike and releasing the new
