@@ -173,3 +173,16 @@ def test_sim_options_are_validated() -> None:
         SimOptions(physics_dt_s=0.5)
     with pytest.raises(ValueError, match="integrator"):
         SimOptions(integrator="leapfrog")
+
+
+def test_contact_equivalent_in_physical_units() -> None:
+    """The figures of docs/model.md: a critically damped 10 ms contact, stiffer under static load."""
+    from metawalker.robot.contact import measure_contact
+
+    c = measure_contact(effective_mass_kg=11.0)
+    assert c.impact_stiffness_npm == pytest.approx(11.0 / 0.01**2)
+    assert c.impact_damping_nspm == pytest.approx(2 * 11.0 / 0.01)
+    # A critically damped spring hit at 1 m/s sinks at most v / (omega e) = 3.7 mm.
+    assert c.impact_penetration_m == pytest.approx(1.0 / (100.0 * math.e), rel=0.1)
+    assert 5e-5 < c.static_penetration_m < 2e-4
+    assert c.static_stiffness_npm > 5 * c.impact_stiffness_npm

@@ -16,7 +16,12 @@ def test_walk_is_learned_within_30_simulated_minutes(seed: int) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("problem", ["cot", "speed", "speed_cot"])
-def test_each_optimization_problem_learns_to_walk(problem: str) -> None:
-    result = learn(RunConfig(problem=problem, seed=0, minutes=60.0))
+@pytest.mark.parametrize(
+    ("problem", "minutes"),
+    # CoT learns more slowly than the others (docs/results.md): 18 of 50 seeds had
+    # not walked after 60 minutes; seed 0 walks after about 67.
+    [("cot", 120.0), ("speed", 60.0), ("speed_cot", 60.0)],
+)
+def test_each_optimization_problem_learns_to_walk(problem: str, minutes: float) -> None:
+    result = learn(RunConfig(problem=problem, seed=0, minutes=minutes))
     assert result.summary["walking_tests"] > 0

@@ -9,7 +9,6 @@ same clock.
 
 from __future__ import annotations
 
-import json
 import statistics
 from dataclasses import replace
 from pathlib import Path
@@ -169,8 +168,3 @@ def run_compare(
     write_manifest(out, manifest)
     outcome = run_sweep(tasks, out, backend, progress=progress, desc="compare")
     return outcome, write_compare_report(out, [t.run_id for t in tasks])
-
-
-def load_compare(out: Path) -> list[dict[str, Any]]:
-    """The rows of a finished comparison."""
-    return json.loads((out / "compare.json").read_text())

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -176,8 +176,3 @@ def load_experiment(
     loaded = ExperimentFile(path=path, experiment=experiment, run=dict(run))
     loaded.base_run()  # validate now, with the key path
     return loaded
-
-
-def with_overrides(loaded: ExperimentFile, **changes: Any) -> ExperimentFile:
-    """A copy with experiment fields replaced (for tests and quick smoke runs)."""
-    return replace(loaded, experiment=replace(loaded.experiment, **changes))

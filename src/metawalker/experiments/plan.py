@@ -13,7 +13,7 @@ from typing import Any
 from metawalker import __version__
 from metawalker.experiments.config import ExperimentFile, load_experiment
 from metawalker.experiments.tasks import Task
-from metawalker.learning.runs import RunConfig, TerrainChange, write_json_atomic
+from metawalker.learning.runs import TerrainChange, write_json_atomic
 
 PAPER_EXPERIMENTS = ("fig5", "table2", "robustness", "ramp", "convergence")
 """The experiment files ``metawalker reproduce`` runs, in report order."""
@@ -116,8 +116,3 @@ def write_manifest(out: Path, manifest: dict[str, Any], sweep: dict[str, Any] | 
     if sweep is not None:
         history.append(sweep)
     write_json_atomic(path, manifest | {"sweeps": history})
-
-
-def run_config_of(task_data: dict[str, Any]) -> RunConfig:
-    """The RunConfig of a stored task."""
-    return RunConfig.from_dict(task_data["config"], "task.config")

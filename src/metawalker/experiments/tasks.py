@@ -36,8 +36,6 @@ from metawalker.learning.runs import RunConfig, learn, make_walker, write_json_a
 from metawalker.robot.terrain import TileTerrain
 from metawalker.sim.episode import run_controller
 
-TASK_KINDS = ("learn", "learn_eval", "pd_eval", "deeprl")
-
 
 @dataclass(frozen=True)
 class Task:

@@ -23,7 +23,7 @@ import os
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -473,4 +473,4 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
-__all__ = ["LearnResult", "RunConfig", "TerrainChange", "TestResult", "learn", "make_walker", "replace"]
+__all__ = ["LearnResult", "RunConfig", "TerrainChange", "TestResult", "learn", "make_walker"]

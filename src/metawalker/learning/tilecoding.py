@@ -219,14 +219,3 @@ def all_features(state, lows, inv_widths, offsets, tiles, action_coords, table_s
                 idx = np.int64(_mix(h ^ (np.uint64(c + 7) * _GOLDEN)) % size)
                 last = c
             out[a, t] = idx
-
-
-def coder_to_arrays(coder: TileCoder) -> dict[str, np.ndarray]:
-    """The arrays that define ``coder`` (for policy files)."""
-    return {
-        "coder_lows": coder.lows,
-        "coder_inv_widths": coder.inv_widths,
-        "coder_offsets": coder.offsets,
-        "coder_tiles": coder.tiles,
-        "actions": coder.actions,
-    }

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import statistics
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -367,8 +366,3 @@ def convergence(run: Run) -> dict[str, Any]:
             }
         )
     return {"run_id": run.run_id, "problem": run.problem, "hours": end / 60.0, "quarters": quarters}
-
-
-def finite(x: Any) -> bool:
-    """True for a finite number."""
-    return isinstance(x, int | float) and math.isfinite(x)

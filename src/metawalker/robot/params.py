@@ -72,7 +72,7 @@ class ContactParams:
     """Soft contact between the foot cylinders and the floor (MuJoCo solver parameters).
 
     The equivalent linear stiffness and damping in N/m and N s/m are derived in
-    :func:`metawalker.robot.contact_equivalent` and tabulated in ``docs/model.md``.
+    :func:`metawalker.robot.contact.measure_contact` and tabulated in ``docs/model.md``.
 
     :param timeconst_s: MuJoCo ``solref[0]``, the time constant of the contact's
         mass-normalised spring-damper (s). *[choice]*
