@@ -10,6 +10,7 @@ of the offending key, e.g. ``run.learner.alpha: must be in (0, 1], got 2``.
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from typing import Any, TypeVar
@@ -32,6 +33,22 @@ class FieldError(ValueError):
         super().__init__(f"{field}: {message}")
         self.field = field
         self.message = message
+
+
+def require_positive(field: str, value: float) -> None:
+    """Raise :class:`FieldError` unless ``value`` is a finite number > 0."""
+    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+        raise FieldError(field, f"must be > 0, got {value}")
+
+
+def require_terrain(field: str, spec: str) -> None:
+    """Raise :class:`FieldError` unless ``spec`` is a terrain (``flat``, ``tiles:..``, ``ramp:..``)."""
+    from metawalker.robot.terrain import parse_terrain
+
+    try:
+        parse_terrain(spec)
+    except ValueError as exc:
+        raise FieldError(field, str(exc)) from None
 
 
 def _type_name(tp: Any) -> str:

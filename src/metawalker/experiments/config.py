@@ -27,16 +27,14 @@ list of integers, got 'many'``).
 
 from __future__ import annotations
 
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from metawalker.configtools import ConfigError, FieldError, from_dict
+from metawalker.configtools import ConfigError, FieldError, from_dict, require_positive, require_terrain
 from metawalker.learning.runs import RunConfig
 from metawalker.learning.trainers import PROBLEMS
-from metawalker.robot.terrain import parse_terrain
 
 KINDS = ("learning", "robustness", "ramp")
 
@@ -91,12 +89,8 @@ class Experiment:
             raise FieldError(
                 "seeds", f"must be a count >= 1 or a list of distinct seeds >= 0, got {self.seeds}"
             )
-        if not (math.isfinite(self.minutes) and self.minutes > 0):
-            raise FieldError("minutes", f"must be > 0, got {self.minutes}")
-        try:
-            parse_terrain(self.terrain)
-        except ValueError as exc:
-            raise FieldError("terrain", str(exc)) from None
+        require_positive("minutes", self.minutes)
+        require_terrain("terrain", self.terrain)
         if self.kind == "robustness":
             if not self.heights_cm:
                 raise FieldError("heights_cm", "a robustness experiment needs tile heights")
@@ -111,8 +105,7 @@ class Experiment:
             for i, s in enumerate(self.slopes_deg):
                 if not -15 <= s <= 15:
                     raise FieldError(f"slopes_deg[{i}]", f"must be within +-15 degrees, got {s}")
-            if not self.flat_minutes > 0:
-                raise FieldError("flat_minutes", f"must be > 0, got {self.flat_minutes}")
+            require_positive("flat_minutes", self.flat_minutes)
 
     @property
     def seed_list(self) -> list[int]:

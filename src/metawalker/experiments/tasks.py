@@ -129,25 +129,17 @@ def execute_task(task: Task, folder: Path) -> None:
     t0 = time.perf_counter()
     if task.kind in ("learn", "learn_eval"):
         learn(task.config, out_dir=folder)
-    if task.kind == "learn_eval":
-        policy = load_policy(folder / "policy.npz")
+    if task.kind in ("learn_eval", "pd_eval"):
+        learned = task.kind == "learn_eval"
+        controller = load_policy(folder / "policy.npz").greedy_controller() if learned else PDController()
         ev = evaluate_on_floors(
-            policy.greedy_controller(),
+            controller,
             task.config,
             task.params["height_cm"] / 100.0,
             task.params["eval_floors"],
             task.params["eval_seed"],
         )
-        write_json_atomic(folder / "evaluation.json", ev | {"controller": "learned"})
-    elif task.kind == "pd_eval":
-        ev = evaluate_on_floors(
-            PDController(),
-            task.config,
-            task.params["height_cm"] / 100.0,
-            task.params["eval_floors"],
-            task.params["eval_seed"],
-        )
-        write_json_atomic(folder / "evaluation.json", ev | {"controller": "pd"})
+        write_json_atomic(folder / "evaluation.json", ev | {"controller": "learned" if learned else "pd"})
     elif task.kind == "deeprl":
         from metawalker.experiments.deeprl import learn_deeprl
 

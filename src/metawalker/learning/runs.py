@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from metawalker import __version__
-from metawalker.configtools import FieldError, from_dict, to_dict
+from metawalker.configtools import FieldError, from_dict, require_positive, require_terrain, to_dict
 from metawalker.learning.qlambda import LearnerParams, QLambdaAgent
 from metawalker.learning.tilecoding import TileCoder, TileCodingConfig
 from metawalker.learning.trainers import PROBLEMS, WALK_FOOTSTEP_REWARD, RewardScheme, reward_scheme
@@ -68,10 +68,7 @@ class TerrainChange:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.at_minutes) and self.at_minutes >= 0):
             raise FieldError("at_minutes", f"must be >= 0, got {self.at_minutes}")
-        try:
-            parse_terrain(self.terrain)
-        except ValueError as exc:
-            raise FieldError("terrain", str(exc)) from None
+        require_terrain("terrain", self.terrain)
 
 
 @dataclass(frozen=True)
@@ -112,14 +109,9 @@ class RunConfig:
             raise FieldError("problem", f"must be one of {', '.join(PROBLEMS)}, got {self.problem!r}")
         if not (0 <= self.seed < 2**63):
             raise FieldError("seed", f"must be a non-negative integer, got {self.seed}")
-        if not (math.isfinite(self.minutes) and self.minutes > 0):
-            raise FieldError("minutes", f"must be > 0, got {self.minutes}")
-        try:
-            parse_terrain(self.terrain)
-        except ValueError as exc:
-            raise FieldError("terrain", str(exc)) from None
-        if not (math.isfinite(self.control_hz) and self.control_hz > 0):
-            raise FieldError("control_hz", f"must be > 0, got {self.control_hz}")
+        require_positive("minutes", self.minutes)
+        require_terrain("terrain", self.terrain)
+        require_positive("control_hz", self.control_hz)
         try:
             SimOptions(physics_dt_s=self.physics_dt_s)
         except ValueError as exc:
@@ -130,8 +122,7 @@ class RunConfig:
             raise FieldError("control_hz", str(exc)) from None
         if self.max_footsteps < 1:
             raise FieldError("max_footsteps", f"must be >= 1, got {self.max_footsteps}")
-        if not (self.episode_timeout_s > 0):
-            raise FieldError("episode_timeout_s", f"must be > 0, got {self.episode_timeout_s}")
+        require_positive("episode_timeout_s", self.episode_timeout_s)
         if self.test_every < 1:
             raise FieldError("test_every", f"must be >= 1, got {self.test_every}")
 
