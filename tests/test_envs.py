@@ -43,7 +43,7 @@ def _rollout(env: gym.Env, seed: int, steps: int = 200) -> np.ndarray:
     rng = np.random.default_rng(0)
     rows = [obs]
     for _ in range(steps):
-        obs, r, term, trunc, _ = env.step(env.action_space.sample() * 0 + rng.uniform(-8, 8, size=1))
+        obs, r, term, trunc, _ = env.step(rng.uniform(-8, 8, size=1).astype(np.float32))
         rows.append(np.append(obs, r))
         if term or trunc:
             obs, _ = env.reset()

@@ -98,10 +98,6 @@ class ResultsStore:
             n += 1
         return n
 
-    def read_json(self, run_id: str, name: str) -> Any:
-        """A JSON file of a finished run."""
-        return json.loads((self.runs / run_id / name).read_text())
-
 
 def describe_exception(exc: BaseException) -> tuple[str, str]:
     """(one-line error, traceback) of an exception."""

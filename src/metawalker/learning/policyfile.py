@@ -107,7 +107,7 @@ class GreedyController:
     def __init__(self, policy: Policy) -> None:
         c = policy.coder
         self._w = policy.weights
-        self._fixed = (c.lows, c.inv_widths, c.offsets, c.tiles, c.action_coords, c.config.table_size)
+        self._coder_args = c.kernel_args()
         self._feats = np.zeros((len(c.actions), c.n_tilings), dtype=np.int64)
         self._q = np.zeros(len(c.actions))
         self._torques = c.actions
@@ -119,7 +119,7 @@ class GreedyController:
 
     def torque(self, obs: np.ndarray) -> float:
         """Swing-leg hip torque (N m) of the greedy action."""
-        return float(self._torques[_greedy(self._w, obs, *self._fixed, self._feats, self._q)])
+        return float(self._torques[_greedy(self._w, obs, *self._coder_args, self._feats, self._q)])
 
 
 def save_policy(path: str | Path, result: Any) -> Path:

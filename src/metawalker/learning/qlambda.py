@@ -295,18 +295,8 @@ class QLambdaAgent:
         self._slot_of = np.full(size, -1, dtype=np.int64)
         self._ist = np.zeros(I_SIZE, dtype=np.int64)
         self._rand = self._rng.random(RAND_BLOCK)
-        self._fixed = (
-            params.alpha,
-            params.gamma,
-            params.lam,
-            params.trace_threshold,
-            coder.lows,
-            coder.inv_widths,
-            coder.offsets,
-            coder.tiles,
-            coder.action_coords,
-            size,
-        )
+        self._coder_args = coder.kernel_args()
+        self._fixed = (params.alpha, params.gamma, params.lam, params.trace_threshold, *self._coder_args)
 
     def _call(self, state: np.ndarray, reward: float, epsilon: float, mode: int) -> int:
         if self._ist[I_RAND] + 2 > RAND_BLOCK:
@@ -348,7 +338,7 @@ class QLambdaAgent:
 
     def greedy(self, state: np.ndarray) -> int:
         """The greedy action index for ``state`` (no learning, no exploration)."""
-        return _greedy(self.weights, state, *self._fixed[4:], self._feats, self._q)
+        return _greedy(self.weights, state, *self._coder_args, self._feats, self._q)
 
     @property
     def last_action_explored(self) -> bool:

@@ -151,19 +151,21 @@ class TileCoder:
         """Weight indices of (state, action index), one per tiling."""
         return self.all_features(state)[action].copy()
 
-    def all_features(self, state: np.ndarray) -> np.ndarray:
-        """Weight indices for every action of ``state``: shape (n_actions, n_tilings)."""
-        out = np.empty((len(self.actions), self.n_tilings), dtype=np.int64)
-        all_features(
-            np.ascontiguousarray(state, dtype=np.float64),
+    def kernel_args(self) -> tuple:
+        """The arrays and table size the compiled feature function takes, in its order."""
+        return (
             self.lows,
             self.inv_widths,
             self.offsets,
             self.tiles,
             self.action_coords,
             self.config.table_size,
-            out,
         )
+
+    def all_features(self, state: np.ndarray) -> np.ndarray:
+        """Weight indices for every action of ``state``: shape (n_actions, n_tilings)."""
+        out = np.empty((len(self.actions), self.n_tilings), dtype=np.int64)
+        all_features(np.ascontiguousarray(state, dtype=np.float64), *self.kernel_args(), out)
         return out
 
     def q_values(self, weights: np.ndarray, state: np.ndarray) -> np.ndarray:

@@ -56,14 +56,12 @@ class _Report:
         self.dir = out / "report"
         self.dir.mkdir(parents=True, exist_ok=True)
         self.parts: list[str] = []
-        self.figures: list[str] = []
         self.results: dict[str, Any] = {}
 
     def add(self, text: str) -> None:
         self.parts.append(text.rstrip() + "\n")
 
     def figure(self, path: Path, caption: str) -> None:
-        self.figures.append(path.name)
         self.add(f"![{caption}]({path.name})\n\n*{caption}*")
 
 
@@ -224,9 +222,7 @@ def _ranking(rep: _Report, runs: list[analysis.Run]) -> None:
 
 def _robustness(rep: _Report, runs: list[analysis.Run]) -> None:
     rob = analysis.robustness(runs)
-    rep.results["robustness"] = {k: v for k, v in rob.items() if k != "rows"} | {
-        "rows": [{k: v for k, v in r.items()} for r in rob["rows"]]
-    }
+    rep.results["robustness"] = rob
     if not rob["rows"]:
         rep.add("No finished robustness runs yet.")
         return
