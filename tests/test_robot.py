@@ -206,11 +206,33 @@ def test_contact_equivalent_in_physical_units() -> None:
     assert measure_contact(effective_mass_kg=11.0).impact_penetration_m < 1e-3
 
 
+def test_tiles_raised_at_run_time_carry_the_robot() -> None:
+    """Tiles all raised to the terrain's top carry Meta's PD walk as the flat floor does.
+
+    MuJoCo keeps static bounding volumes as compiled: a tile raised above its compiled
+    height found no contact and the robot sank and fell.
+    """
+    from metawalker.control.pd import PDController
+    from metawalker.runs import RunConfig, make_episode
+    from metawalker.task.episode import run_episode
+
+    config = RunConfig()
+    terrain = TileTerrain(0.02, seed=5)
+    raised = make_episode(config, terrain.spec(), scheme=False)
+    raised.walker.set_tile_heights(np.full(terrain.n_tiles, terrain.max_height_m))
+    a = run_episode(raised, PDController())
+    b = run_episode(make_episode(config, "flat", scheme=False), PDController())
+    assert (a.footsteps, a.ended_by) == (b.footsteps, b.ended_by) == (16, "footsteps")
+    assert a.distance_m == pytest.approx(b.distance_m, abs=0.01)
+    with pytest.raises(ValueError, match="tile heights must lie in"):
+        raised.walker.set_tile_heights(np.full(terrain.n_tiles, terrain.max_height_m + 0.001))
+
+
 def test_tile_heights_set_at_run_time_walk_like_compiled_ones() -> None:
     """Moving the tiles at run time gives the same walk as a model compiled with those heights.
 
-    MuJoCo's mid-phase keeps static bounding volumes as compiled; with it on, a foot on a
-    tile raised after compiling found no contact and the robot fell.
+    The walker sets a terrain's drawn heights after compiling it at its highest top, so
+    both walkers here move their tiles; the heights of the one come from its own seed.
     """
     from metawalker.control.pd import PDController
     from metawalker.runs import RunConfig, make_episode

@@ -965,10 +965,13 @@ class GaitSensitivity:
     consistency: float
 
 
-def _tile_walker(walker: Walker, edge_x_m: float) -> Walker:
-    """The same walker on a floor of two tiles meeting at ``edge_x_m``."""
+def _tile_walker(walker: Walker, edge_x_m: float, step_m: float) -> Walker:
+    """The same walker on a floor of two level tiles meeting at ``edge_x_m``.
+
+    The second tile may later be raised by up to ``step_m`` (m) or lowered.
+    """
     length = 10.0
-    terrain = TileTerrain(0.0, tile_length_m=length, start_x_m=edge_x_m - length, extent_m=2 * length)
+    terrain = TileTerrain(step_m, tile_length_m=length, start_x_m=edge_x_m - length, extent_m=2 * length)
     w = Walker(
         walker.params,
         terrain,
@@ -978,6 +981,7 @@ def _tile_walker(walker: Walker, edge_x_m: float) -> Walker:
         hip_torque_limit_nm=walker.torque_limit_nm,
     )
     w.model.opt.gravity[:] = walker.model.opt.gravity
+    w.set_tile_heights(np.zeros(terrain.n_tiles))
     return w
 
 
@@ -1020,7 +1024,7 @@ def gait_sensitivity_norm(
     floor_step_m = floor_step_m if floor_step_m is not None else (4e-3 if tick else 1e-3)
     samples = samples if samples is not None else (3 if tick else 1)
     edge = edge_fraction * cycle.step_length_m
-    tw = _tile_walker(walker, edge)
+    tw = _tile_walker(walker, edge, floor_step_m)
     sm = SectionMap(tw, controller, cycle.kind)
     x_next, _ = sm(cycle.x, cycle.section)
     consistency = float(np.max(np.abs(x_next - cycle.x)))

@@ -106,15 +106,18 @@ def _floor_xml(terrain: Terrain) -> str:
     if isinstance(terrain, FlatTerrain):
         return f'<geom name="floor" type="plane" size="0 0 1" {floor_cls} material="floor"/>'
     if isinstance(terrain, TileTerrain):
-        heights = terrain.initial_heights()
+        # Every tile is compiled at the terrain's highest top: MuJoCo's broad and mid phase keep
+        # the bounding volumes of static geoms as compiled, so these hold every height from
+        # TILE_HALF_DEPTH_M below up to the top. The Walker then sets the drawn heights.
+        top = terrain.max_height_m
         half = terrain.tile_length_m / 2
         rows = []
-        for i, h in enumerate(heights):
+        for i in range(terrain.n_tiles):
             x = terrain.start_x_m + (i + 0.5) * terrain.tile_length_m
             mat = "tile_a" if i % 2 == 0 else "tile_b"
             rows.append(
                 f'<geom name="tile_{i}" type="box" size="{_vec(half, 0.5, TILE_HALF_DEPTH_M)}" '
-                f'pos="{_vec(x, 0, h - TILE_HALF_DEPTH_M)}" {floor_cls} material="{mat}"/>'
+                f'pos="{_vec(x, 0, top - TILE_HALF_DEPTH_M)}" {floor_cls} material="{mat}"/>'
             )
         return "\n    ".join(rows)
     if isinstance(terrain, RampTerrain):
@@ -222,16 +225,13 @@ def build_mjcf(
     solref = _vec(c.timeconst_s, c.dampratio)
     solimp = _vec(*c.solimp)
     eq_ref = _vec(params.constraint_timeconst_s, 1)
-    # Tiles move at run time (Walker.set_tile_heights); MuJoCo's mid-phase keeps the
-    # bounding volumes of static geoms as compiled, and would miss a foot on a raised tile.
-    midphase = '<flag midphase="disable"/>' if isinstance(terrain, TileTerrain) else ""
     touch = "\n    ".join(
         f'<touch name="{name}" site="{name}"/>' for name in (*FOOT_SENSORS, *FALL_DETECTORS)
     )
     return f"""<mujoco model="meta">
   <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>
   <option timestep="{_f(options.physics_dt_s)}" integrator="{options.integrator}"
-          cone="{options.cone}" gravity="{_vec(0, 0, -GRAVITY_MPS2)}">{midphase}</option>
+          cone="{options.cone}" gravity="{_vec(0, 0, -GRAVITY_MPS2)}"/>
   <visual>
     <global offwidth="960" offheight="540"/>
   </visual>

@@ -287,7 +287,7 @@ class Walker:
             self._tile_geoms = np.array(
                 [self.model.geom(f"tile_{i}").id for i in range(self.terrain.n_tiles)]
             )
-            self._tile_heights = self.terrain.initial_heights()
+            self.set_tile_heights(self.terrain.initial_heights())
         self._ramp_body = self.model.body("ramp").id if isinstance(self.terrain, RampTerrain) else -1
         self._steps = 0
         self._status = SimStatus.RUNNING
@@ -302,6 +302,15 @@ class Walker:
         heights = np.asarray(heights_m, dtype=float)
         if heights.shape != self._tile_geoms.shape or not np.all(np.isfinite(heights)):
             raise ValueError(f"need {self._tile_geoms.size} finite tile heights, got {heights.shape}")
+        # The tiles' bounding volumes were compiled at the terrain's highest top (robot.mjcf).
+        top = self.terrain.max_height_m
+        if heights.max() > top + 1e-12 or heights.min() < top - TILE_HALF_DEPTH_M:
+            raise ValueError(
+                f"tile heights must lie in [{(top - TILE_HALF_DEPTH_M) * 100:g}, {top * 100:g}] cm for "
+                f"terrain {self.terrain.spec()!r}, got {heights.min() * 100:g} to "
+                f"{heights.max() * 100:g} cm; "
+                "build the walker on a terrain with the larger maximum height"
+            )
         self.model.geom_pos[self._tile_geoms, 2] = heights - TILE_HALF_DEPTH_M
         self._tile_heights = heights.copy()
 
