@@ -46,3 +46,54 @@ def test_only_counted_footsteps_pay() -> None:
 def test_unknown_problem_is_refused() -> None:
     with pytest.raises(ValueError, match="unknown problem"):
         reward_scheme("dance")
+
+
+def test_work_measures_charge_what_they_name() -> None:
+    """motor: the kernel's |tau w| integral; positive: its positive part; decision: from the state."""
+    import numpy as np
+
+    from metawalker.learning.tilecoding import STATE_NAMES
+    from metawalker.runs import RunConfig, make_episode
+    from metawalker.task.episode import STANCE_THIGH_RATE, SWING_THIGH_RATE
+
+    assert (STATE_NAMES[STANCE_THIGH_RATE], STATE_NAMES[SWING_THIGH_RATE]) == (
+        "stance_thigh_rate",
+        "swing_thigh_rate",
+    )
+    torques = [6.0, -6.0, 3.0, -8.0, 8.0, 0.0, -2.0, 5.0] * 3
+    charged = {}
+    for measure in ("motor", "positive", "decision"):
+        episode = make_episode(RunConfig(problem="cot", work_measure=measure))
+        obs = episode.reset()
+        rows = []
+        for t in torques:
+            before = obs.copy()
+            positive = episode.walker.positive_work_j
+            reward, outcome = episode.step(t)
+            expected = {
+                "motor": episode.last.work_j,
+                "positive": episode.walker.positive_work_j - positive,
+                "decision": abs(t) * abs(before[3] - before[1]) / 25.0,
+            }[measure]
+            assert episode.last_work_j == pytest.approx(expected, rel=1e-12, abs=1e-15)
+            assert reward == pytest.approx(
+                200.0 * episode.last.step_length_m
+                - 8.3 * expected
+                - (333.0 / 25 if episode.last.hip_dx_m < 0 else 0)
+            )
+            rows.append(episode.last_work_j)
+            if outcome is not None:
+                break
+        charged[measure] = np.array(rows)
+    n = min(len(v) for v in charged.values())
+    # Braking happens in this sequence, so the positive part is less, never more.
+    assert np.all(charged["positive"][:n] <= charged["motor"][:n] + 1e-12)
+    assert charged["positive"][:n].sum() < charged["motor"][:n].sum()
+    assert not np.allclose(charged["decision"][:n], charged["motor"][:n])
+
+
+def test_unknown_work_measure_is_refused() -> None:
+    from metawalker.runs import RunConfig
+
+    with pytest.raises(ValueError, match="work_measure"):
+        RunConfig(work_measure="electrical")

@@ -111,7 +111,7 @@ def _spec_options(parser: argparse.ArgumentParser, names: Sequence[str], default
     ``--control-hz`` for ``control_hz`` and so on; every default is ``None``
     (meaning: ``default_from``, else the declared default, shown in the help).
     """
-    from metawalker.task.rewards import PROBLEMS
+    from metawalker.task.rewards import PROBLEMS, WORK_MEASURES
     from metawalker.task.spec import TaskSpec, setting_docs
 
     docs = setting_docs(TaskSpec)
@@ -122,7 +122,7 @@ def _spec_options(parser: argparse.ArgumentParser, names: Sequence[str], default
         kind = {"float": _positive_float(flags[0]), "int": _positive_int(flags[0]), "str": str}[d["type"]]
         if name == "terrain":
             kind = _terrain
-        extra = {"choices": PROBLEMS} if name == "problem" else {}
+        extra = {"problem": {"choices": PROBLEMS}, "work_measure": {"choices": WORK_MEASURES}}.get(name, {})
         parser.add_argument(
             *flags,
             dest=name,
@@ -157,6 +157,7 @@ LEARN_SETTINGS = (
     "episode_timeout_s",
     "torque_limit_nm",
     "walk_footstep_reward",
+    "work_measure",
 )
 
 

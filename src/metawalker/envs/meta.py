@@ -159,11 +159,12 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``problem`` | ``"walk"`` | reward scheme: walk, cot, speed, speed_cot |
     | ``terrain`` | ``"flat"`` | ``flat``, ``tiles:H_CM[:SEED]``, ``ramp:DEG[:START_M]``, or a Terrain |
     | ``control_hz`` | 25.0 | control rate (Hz); its period must be a whole number of physics steps |
-    | ``physics_dt_s`` | 0.001 | physics step (s) |
+    | ``physics_dt_s`` | 0.0005 | physics step (s) |
     | ``max_footsteps`` | 16 | terminate after this many footsteps |
     | ``episode_timeout_s`` | 20.0 | truncate after this simulated time (s) |
     | ``torque_limit_nm`` | 8.0 | the action bounds and the motor limit (N m) |
     | ``walk_footstep_reward`` | 10.0 | reward per footstep of the walk problem |
+    | ``work_measure`` | ``"motor"`` | what the per-joule reward charges: motor, positive, decision |
     | ``observation`` | ``"full"`` | ``"full"`` (19 numbers) or ``"symmetric"`` (the paper's 6) |
     | ``reset_noise_scale`` | 0.0 | noise on the initial condition (rad, rad/s) |
     | ``n_discrete`` | ``None`` | ``Discrete(n)`` torques instead of the ``Box`` |
@@ -195,6 +196,7 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
         episode_timeout_s: float = _T.episode_timeout_s,
         torque_limit_nm: float = _T.torque_limit_nm,
         walk_footstep_reward: float = _T.walk_footstep_reward,
+        work_measure: str = _T.work_measure,
         observation: str = "full",
         reset_noise_scale: float = 0.0,
         n_discrete: int | None = None,
@@ -210,6 +212,7 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
             episode_timeout_s=episode_timeout_s,
             torque_limit_nm=torque_limit_nm,
             walk_footstep_reward=walk_footstep_reward,
+            work_measure=work_measure,
         )
         if observation not in ("full", "symmetric"):
             raise ValueError(f"observation must be 'full' or 'symmetric', got {observation!r}")
@@ -277,7 +280,9 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
         """Apply the hip torque (or the torque of a discrete action) for one control step."""
         tau = self._torque_of(action)
         reward, outcome = self.episode.step(tau, symmetric=self.symmetric)
-        self._last_parts = self.scheme.parts(self.episode.last, self.walker.control_dt_s)
+        self._last_parts = self.scheme.parts(
+            self.episode.last, self.walker.control_dt_s, self.episode.last_work_j
+        )
         terminated = outcome is not None and outcome.terminal
         truncated = outcome is not None and not outcome.terminal
         if outcome is Outcome.BLEW_UP:

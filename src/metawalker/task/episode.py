@@ -28,6 +28,9 @@ from metawalker.sim.walker import PAPER_INITIAL, InitialCondition, PDLaw, StepRe
 from metawalker.task.rewards import RewardScheme
 from metawalker.task.spec import FLOOR_END_MARGIN_M, EpisodeSpec, Outcome
 
+STANCE_THIGH_RATE, SWING_THIGH_RATE = 1, 3
+"""Where the thigh rates sit in the Walker's stance/swing state (rad/s)."""
+
 
 class Controller(Protocol):
     """A hip controller (or a learner) in stance/swing terms, as the episode loop drives it.
@@ -141,7 +144,12 @@ class Episode:
         self.record_steps = record_steps
         self.step_lengths: list[float] = []
         self.last: StepResult | None = None
+        self.last_work_j = 0.0
+        """The work the scheme charged in the last control step (J)."""
         self.outcome: Outcome | None = None
+        measure = "motor" if scheme is None else scheme.work_measure
+        self._positive_work = measure == "positive"
+        self._decision_work = measure == "decision"
         self._timeout_s = spec.episode_timeout_s - 1e-9
         self._max_footsteps = spec.max_footsteps
         self._floor_end_x = walker.floor_end_x_m - FLOOR_END_MARGIN_M
@@ -164,11 +172,22 @@ class Episode:
         if self.outcome is not None:
             raise RuntimeError(f"the episode has ended ({self.outcome.value}); call reset() first")
         w = self.walker
+        if self._decision_work:
+            obs = w.obs
+            tau = min(abs(torque_nm), w.torque_limit_nm)
+            work = tau * abs(obs[SWING_THIGH_RATE] - obs[STANCE_THIGH_RATE]) * self._dt
+        elif self._positive_work:
+            work = -w.positive_work_j
         result = w.step_symmetric(torque_nm) if symmetric else w.step(torque_nm)
         self.last = result
+        if self._positive_work:
+            work += w.positive_work_j
+        elif not self._decision_work:
+            work = result.work_j
+        self.last_work_j = work
         if self.record_steps and result.footsteps:
             self.step_lengths.append(result.step_length_m / result.footsteps)
-        reward = 0.0 if self.scheme is None else self.scheme.reward(result, self._dt)
+        reward = 0.0 if self.scheme is None else self.scheme.reward(result, self._dt, work)
         status = result.status
         if status == SimStatus.FELL:
             outcome: Outcome | None = Outcome.FELL

@@ -38,6 +38,21 @@ BACKWARD_PENALTY_PER_S = -333.0
 PROBLEMS = ("walk", "cot", "speed", "speed_cot")
 """The optimization problems, by name."""
 
+WORK_MEASURES = ("motor", "positive", "decision")
+"""What the "per J" reward charges, by name:
+
+- ``motor``: the motor work of the control step, the integral of ``|torque *
+  hip angular velocity|`` over its physics steps (a motor that does not
+  regenerate pays for braking too); the project's cost of transport.
+- ``positive``: only the positive part, the integral of ``max(torque * hip
+  angular velocity, 0)``: braking is free.
+- ``decision``: ``|torque * (swing thigh rate - stance thigh rate)| * dt`` at
+  the start of the control step, from the state and the chosen torque alone:
+  the paper's "calculated from the angular velocities of both upper legs
+  (which are part of the state space) and the hip motor torque (chosen as
+  action)", which makes this reward "completely deterministic".
+"""
+
 REWARD_PARTS = ("footstep", "work", "time", "backward")
 """The parts of a step's reward, as :meth:`RewardScheme.parts` names them."""
 
@@ -52,6 +67,8 @@ class RewardScheme:
     :param per_joule: reward per joule of motor work.
     :param per_second: reward per second of time.
     :param backward_per_second: reward per second in which the hip moves backward.
+    :param work_measure: what "per J" charges, one of :data:`WORK_MEASURES`; the
+        episode passes that work to :meth:`reward`.
     """
 
     name: str
@@ -60,22 +77,35 @@ class RewardScheme:
     per_joule: float = 0.0
     per_second: float = 0.0
     backward_per_second: float = BACKWARD_PENALTY_PER_S
+    work_measure: str = "motor"
 
-    def parts(self, step: StepResult, dt_s: float) -> dict[str, float]:
-        """The reward of one control step split into its parts (for logging)."""
+    def __post_init__(self) -> None:
+        if self.work_measure not in WORK_MEASURES:
+            raise ValueError(
+                f"unknown work measure {self.work_measure!r}: choose one of {', '.join(WORK_MEASURES)}"
+            )
+
+    def parts(self, step: StepResult, dt_s: float, work_j: float | None = None) -> dict[str, float]:
+        """The reward of one control step split into its parts (for logging).
+
+        ``work_j``: the work charged (J), when the scheme's measure is not the step's motor work.
+        """
         return {
             "footstep": self.per_footstep * step.footsteps + self.per_meter * step.step_length_m,
-            "work": self.per_joule * step.work_j,
+            "work": self.per_joule * (step.work_j if work_j is None else work_j),
             "time": self.per_second * dt_s,
             "backward": self.backward_per_second * dt_s if step.hip_dx_m < 0.0 else 0.0,
         }
 
-    def reward(self, step: StepResult, dt_s: float) -> float:
-        """The reward of one control step (the sum of :meth:`parts`)."""
+    def reward(self, step: StepResult, dt_s: float, work_j: float | None = None) -> float:
+        """The reward of one control step (the sum of :meth:`parts`).
+
+        ``work_j``: the work charged (J), when the scheme's measure is not the step's motor work.
+        """
         r = (
             self.per_footstep * step.footsteps
             + self.per_meter * step.step_length_m
-            + self.per_joule * step.work_j
+            + self.per_joule * (step.work_j if work_j is None else work_j)
             + self.per_second * dt_s
         )
         if step.hip_dx_m < 0.0:
@@ -87,13 +117,18 @@ class RewardScheme:
         return asdict(self)
 
 
-def reward_scheme(problem: str, walk_footstep_reward: float = WALK_FOOTSTEP_REWARD) -> RewardScheme:
+def reward_scheme(
+    problem: str, walk_footstep_reward: float = WALK_FOOTSTEP_REWARD, work_measure: str = "motor"
+) -> RewardScheme:
     """The reward scheme of ``problem`` (``walk``, ``cot``, ``speed`` or ``speed_cot``)."""
+    w = work_measure
     schemes = {
-        "walk": RewardScheme("walk", per_footstep=walk_footstep_reward),
-        "cot": RewardScheme("cot", per_meter=200.0, per_joule=-8.3),
-        "speed": RewardScheme("speed", per_meter=150.0, per_second=-56.0),
-        "speed_cot": RewardScheme("speed_cot", per_meter=350.0, per_joule=-8.3, per_second=-56.0),
+        "walk": RewardScheme("walk", per_footstep=walk_footstep_reward, work_measure=w),
+        "cot": RewardScheme("cot", per_meter=200.0, per_joule=-8.3, work_measure=w),
+        "speed": RewardScheme("speed", per_meter=150.0, per_second=-56.0, work_measure=w),
+        "speed_cot": RewardScheme(
+            "speed_cot", per_meter=350.0, per_joule=-8.3, per_second=-56.0, work_measure=w
+        ),
     }
     try:
         return schemes[problem]

@@ -22,7 +22,13 @@ from metawalker.robot.mjcf import SimOptions
 from metawalker.robot.params import META
 from metawalker.robot.terrain import parse_terrain
 from metawalker.sim.walker import DEFAULT_CONTROL_HZ, steps_per_control
-from metawalker.task.rewards import PROBLEMS, WALK_FOOTSTEP_REWARD, RewardScheme, reward_scheme
+from metawalker.task.rewards import (
+    PROBLEMS,
+    WALK_FOOTSTEP_REWARD,
+    WORK_MEASURES,
+    RewardScheme,
+    reward_scheme,
+)
 
 
 def setting(default: Any, unit: str, doc: str) -> Any:
@@ -174,6 +180,12 @@ class TaskSpec(EpisodeSpec):
     walk_footstep_reward: float = setting(
         WALK_FOOTSTEP_REWARD, "per footstep", "reward per counted footstep of the walk problem"
     )
+    work_measure: str = setting(
+        "motor",
+        "",
+        "what the per-joule reward charges: motor (integral of |tau w|), positive (of max(tau w, 0)) "
+        "or decision (|tau w| dt from the state at the step's start)",
+    )
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -181,10 +193,14 @@ class TaskSpec(EpisodeSpec):
             raise FieldError("problem", f"must be one of {', '.join(PROBLEMS)}, got {self.problem!r}")
         require_terrain("terrain", self.terrain)
         require_range("walk_footstep_reward", self.walk_footstep_reward, -MAX_REWARD, MAX_REWARD)
+        if self.work_measure not in WORK_MEASURES:
+            raise FieldError(
+                "work_measure", f"must be one of {', '.join(WORK_MEASURES)}, got {self.work_measure!r}"
+            )
 
     def scheme(self) -> RewardScheme:
         """The trainer's reward scheme for this problem."""
-        return reward_scheme(self.problem, self.walk_footstep_reward)
+        return reward_scheme(self.problem, self.walk_footstep_reward, self.work_measure)
 
     def task_kwargs(self) -> dict[str, Any]:
         """The task settings as keyword arguments (e.g. for ``MetaEnv``)."""
