@@ -393,6 +393,51 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_footfall(args: argparse.Namespace) -> int:
+    from metawalker.analysis.footfall import footfall_on_floors
+    from metawalker.robot.terrain import FlatTerrain, TileTerrain
+    from metawalker.task.spec import TaskSpec
+
+    controller, settings = _load_controller(args.controller)
+    values = settings | _spec_values(args, ("control_hz", "physics_dt_s", "torque_limit_nm"))
+    floor = args.terrain
+    if not isinstance(floor, TileTerrain | FlatTerrain):
+        raise UsageError(
+            f"metawalker analyze footfall: --terrain must be flat or tiles:H_CM, got {floor.spec()}"
+        )
+    try:
+        spec = TaskSpec(**values)
+    except ValueError as exc:
+        raise UsageError(f"metawalker analyze footfall: {exc}") from None
+    height = floor.max_height_m if isinstance(floor, TileTerrain) else 0.0
+    result = {"controller": getattr(controller, "name", args.controller)} | footfall_on_floors(
+        controller, spec, height, args.floors, args.eval_seed
+    )
+
+    def human(r: dict[str, Any]) -> str:
+        def q(d: dict[str, Any]) -> str:
+            if not d["n"]:
+                return "no complete swing"
+            return (
+                f"median {d['median'] * 1e3:.1f} mm, 5th percentile {d['p5'] * 1e3:.1f} mm, "
+                f"least {d['min'] * 1e3:.1f} mm ({d['n']} swings)"
+            )
+
+        modes = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in r["failure_modes"].items())
+        return "\n".join(
+            [
+                f"{r['controller']} on {r['walks']} floor(s) of {r['height_cm']:g} cm tiles: "
+                f"{r['successes']}/{r['walks']} walked 16 footsteps",
+                f"  mid-swing clearance       {q(r['mid_swing_clearance_m'])}",
+                f"  least clearance mid-swing {q(r['min_swing_clearance_m'])}",
+                f"  falls                     {modes}",
+            ]
+        )
+
+    _emit(_finite(result), args.json, human)
+    return 0
+
+
 def _finite(obj: Any) -> Any:
     """``obj`` with non-finite floats as ``None`` (strict JSON)."""
     if isinstance(obj, float):
@@ -677,6 +722,7 @@ def cmd_model(args: argparse.Namespace) -> int:
         terrain=args.terrain or parse_terrain("flat"),
         options=SimOptions(physics_dt_s=args.physics_dt_s) if args.physics_dt_s else SimOptions(),
         hip_torque_limit_nm=args.torque_limit_nm,
+        tiles_at_top=False,
     )
     # Compile once so that a file we write is known to load.
     import mujoco
@@ -841,6 +887,25 @@ def build_parser() -> argparse.ArgumentParser:
     _spec_options(g, ANALYZE_SETTINGS, "the policy's, else ")
     g.add_argument("--json", action="store_true", help="print one JSON object")
     g.set_defaults(func=cmd_analyze)
+    ff = an_sub.add_parser(
+        "footfall", help="swing-foot clearance and what ends the falls, on the robustness evaluation's floors"
+    )
+    ff.add_argument("--controller", default="pd", help=CONTROLLERS_HELP)
+    ff.add_argument(
+        "--terrain", type=_terrain, default=_terrain("tiles:1"), help="flat or tiles:H_CM (default: tiles:1)"
+    )
+    ff.add_argument(
+        "--floors", type=_positive_int("--floors"), default=20, help="evaluation floors (default: 20)"
+    )
+    ff.add_argument(
+        "--eval-seed",
+        type=int,
+        default=1000,
+        help="seed of the evaluation floors (default: 1000, the report's)",
+    )
+    _spec_options(ff, ("control_hz", "physics_dt_s", "torque_limit_nm"), "the policy's, else ")
+    ff.add_argument("--json", action="store_true", help="print one JSON object")
+    ff.set_defaults(func=cmd_footfall)
 
     b = sub.add_parser("bench", help="throughput benchmarks, one core")
     b.add_argument(

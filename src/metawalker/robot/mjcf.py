@@ -27,6 +27,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from metawalker.robot.params import GRAVITY_MPS2, META, ContactParams, RobotParams
 from metawalker.robot.terrain import FlatTerrain, RampTerrain, Terrain, TileTerrain
 
@@ -101,18 +103,20 @@ def ramp_box_pose(terrain: RampTerrain) -> tuple[tuple[float, float, float], flo
     return (cx, 0.0, cz), pitch
 
 
-def _floor_xml(terrain: Terrain) -> str:
+def _floor_xml(terrain: Terrain, tiles_at_top: bool = True) -> str:
     floor_cls = 'class="floor"'
     if isinstance(terrain, FlatTerrain):
         return f'<geom name="floor" type="plane" size="0 0 1" {floor_cls} material="floor"/>'
     if isinstance(terrain, TileTerrain):
-        # Every tile is compiled at the terrain's highest top: MuJoCo's broad and mid phase keep
-        # the bounding volumes of static geoms as compiled, so these hold every height from
-        # TILE_HALF_DEPTH_M below up to the top. The Walker then sets the drawn heights.
-        top = terrain.max_height_m
+        # At the terrain's highest top, MuJoCo's broad and mid phase (which keep the bounding
+        # volumes of static geoms as compiled) see every height from TILE_HALF_DEPTH_M below
+        # the top up to it; the Walker then sets the drawn heights.
+        heights = (
+            np.full(terrain.n_tiles, terrain.max_height_m) if tiles_at_top else terrain.initial_heights()
+        )
         half = terrain.tile_length_m / 2
         rows = []
-        for i in range(terrain.n_tiles):
+        for i, top in enumerate(heights):
             x = terrain.start_x_m + (i + 0.5) * terrain.tile_length_m
             mat = "tile_a" if i % 2 == 0 else "tile_b"
             rows.append(
@@ -199,6 +203,7 @@ def build_mjcf(
     terrain: Terrain | None = None,
     options: SimOptions | None = None,
     hip_torque_limit_nm: float | None = None,
+    tiles_at_top: bool = True,
 ) -> str:
     """Return the MJCF XML text of Meta standing on ``terrain``.
 
@@ -207,6 +212,9 @@ def build_mjcf(
     :param options: physics time step, integrator and friction cone.
     :param hip_torque_limit_nm: the hip motor's torque limit (N m); by default
         ``params.hip_torque_limit_nm`` (8 N m, as for learning in the paper).
+    :param tiles_at_top: compile every tile at the terrain's highest top, as the Walker
+        needs (it then sets the drawn heights); ``False`` writes the drawn heights, for a
+        model that is looked at or run as it is, whose tiles are never moved.
     """
     params.validate()
     terrain = terrain if terrain is not None else FlatTerrain()
@@ -253,7 +261,7 @@ def build_mjcf(
   </default>
   <worldbody>
     <light pos="0 -2 3" dir="0 1 -1" directional="true"/>
-    {_floor_xml(terrain)}
+    {_floor_xml(terrain, tiles_at_top)}
     <body name="body" pos="{_vec(0, 0, hip_z0)}">
       <camera name="side" mode="trackcom" pos="0 -2.5 0.1" xyaxes="1 0 0 0 0 1"/>
       <joint name="root_x" type="slide" axis="1 0 0"/>

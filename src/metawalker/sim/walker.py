@@ -567,6 +567,10 @@ class Walker:
         """
         return self.step(-swing_torque_nm if self._ks[K.KS_STANCE] != 0 else swing_torque_nm)
 
+    def motor_torque(self, swing_torque_nm: float) -> float:
+        """The motor torque (N m) that :meth:`step_symmetric` applies for ``swing_torque_nm``."""
+        return -swing_torque_nm if self._ks[K.KS_STANCE] != 0 else swing_torque_nm
+
     # ------------------------------------------------------------------ readings
     @property
     def obs(self) -> np.ndarray:

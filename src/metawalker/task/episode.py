@@ -126,6 +126,8 @@ class Episode:
     :param spec: footstep and time limits (and the rates the walker must have).
     :param scheme: the reward scheme; ``None`` pays nothing (plain evaluation).
     :param record_steps: keep the length of every footstep (for the summary).
+    :param on_physics_step: called with the Walker after every physics step (through
+        :meth:`Walker.step_traced`: the same trajectory, slower); for analyses.
     """
 
     def __init__(
@@ -135,6 +137,7 @@ class Episode:
         scheme: RewardScheme | None = None,
         *,
         record_steps: bool = False,
+        on_physics_step: Callable[[Walker], None] | None = None,
     ) -> None:
         if abs(walker.control_hz - spec.control_hz) > 1e-9 * spec.control_hz:
             raise ValueError(f"walker runs at {walker.control_hz:g} Hz, the task at {spec.control_hz:g} Hz")
@@ -142,6 +145,7 @@ class Episode:
         self.spec = spec
         self.scheme = scheme
         self.record_steps = record_steps
+        self.on_physics_step = on_physics_step
         self.step_lengths: list[float] = []
         self.last: StepResult | None = None
         self.last_work_j = 0.0
@@ -178,7 +182,11 @@ class Episode:
             work = tau * abs(obs[SWING_THIGH_RATE] - obs[STANCE_THIGH_RATE]) * self._dt
         elif self._positive_work:
             work = -w.positive_work_j
-        result = w.step_symmetric(torque_nm) if symmetric else w.step(torque_nm)
+        if self.on_physics_step is None:
+            result = w.step_symmetric(torque_nm) if symmetric else w.step(torque_nm)
+        else:
+            motor = w.motor_torque(torque_nm) if symmetric else torque_nm
+            result = w.step_traced(motor, self.on_physics_step)
         self.last = result
         if self._positive_work:
             work += w.positive_work_j
