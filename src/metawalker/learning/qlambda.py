@@ -276,6 +276,49 @@ def greedy_action(w, state, lows, inv_widths, offsets, tiles, action_coords, tab
 
 RAND_BLOCK = 4096
 
+_STREAM = 0xA6E7  # the agent's stream, beside the seed
+
+
+def agent_rng(seed: int) -> np.random.Generator:
+    """The agent's random stream: the initial weights, then exploration (PCG64)."""
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(seed), _STREAM])))
+
+
+@dataclass(frozen=True)
+class WeightInit:
+    """How an initial weight table is drawn: ``size`` weights uniform in [low, high).
+
+    They are the first draws of :func:`agent_rng` (``seed``), as
+    :class:`QLambdaAgent` draws them, so :meth:`draw` rebuilds a fresh agent's
+    table bit for bit (as long as NumPy's PCG64 and ``Generator.uniform`` do not
+    change their streams).
+
+    :param seed: the agent's seed.
+    :param low: lower bound of the weights (``LearnerParams.init_low``).
+    :param high: upper bound (``LearnerParams.init_high``).
+    :param size: number of weights (the tile coder's table size).
+    """
+
+    seed: int
+    low: float
+    high: float
+    size: int
+
+    RECIPE = "numpy.random.Generator(PCG64(SeedSequence([seed, 0xA6E7]))).uniform(low, high, size)"
+    """The recipe in words, as policy files record it."""
+
+    def draw(self) -> np.ndarray:
+        """The initial table, shape ``(size,)``, float64."""
+        return self.draw_from(agent_rng(self.seed))
+
+    def draw_from(self, rng: np.random.Generator) -> np.ndarray:
+        """The table drawn from ``rng`` (the agent's fresh stream)."""
+        return rng.uniform(self.low, self.high, self.size)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict, with the recipe in words."""
+        return {"recipe": self.RECIPE, **asdict(self)}
+
 
 class QLambdaAgent:
     """Watkins' Q(lambda) with a tile-coded Q, driven one transition at a time.
@@ -285,20 +328,37 @@ class QLambdaAgent:
     :param seed: seed of the initial weights and of exploration.
     :param weights: start from these weights instead of random ones (e.g. a
         loaded policy); copied.
+    :param init: with ``weights``: the recipe of the table they grew from (a
+        loaded policy's), so that a policy file can store only what differs.
+
+    :attr:`init` is the recipe of the table the weights started from
+    (``None`` when given weights without one).
     """
 
     def __init__(
-        self, coder: TileCoder, params: LearnerParams, seed: int, weights: np.ndarray | None = None
+        self,
+        coder: TileCoder,
+        params: LearnerParams,
+        seed: int,
+        weights: np.ndarray | None = None,
+        init: WeightInit | None = None,
     ) -> None:
         self.coder = coder
         self.params = params
         size = coder.config.table_size
-        self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(seed), 0xA6E7])))
+        self._rng = agent_rng(seed)
+        self.init: WeightInit | None
         if weights is None:
-            self.weights = self._rng.uniform(params.init_low, params.init_high, size)
+            if init is not None:
+                raise ValueError("init describes given weights; without weights the seed draws them")
+            self.init = WeightInit(int(seed), params.init_low, params.init_high, size)
+            self.weights = self.init.draw_from(self._rng)
         else:
             if weights.shape != (size,):
                 raise ValueError(f"weights must have shape ({size},), got {weights.shape}")
+            if init is not None and init.size != size:
+                raise ValueError(f"init draws {init.size} weights, the table has {size}")
+            self.init = init
             self.weights = np.array(weights, dtype=np.float64)
         n_actions, n_tilings = len(coder.actions), coder.n_tilings
         self.torques = coder.actions.copy()
