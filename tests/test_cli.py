@@ -11,6 +11,7 @@ import mujoco
 import pytest
 
 from metawalker.cli import main
+from metawalker.io.policyfile import load_policy
 
 SIMULATE_KEYS = {"footsteps", "distance_m", "hip_speed_mps", "cost_of_transport", "ended_by"}
 
@@ -113,6 +114,9 @@ def test_learn_writes_its_folder_and_prints_json(tmp_path: Path, capsys: pytest.
     cont = json.loads(capsys.readouterr().out)
     assert cont["learning_time_min"] > summary["learning_time_min"]
     assert cont["from"]["policy"].endswith("policy.npz")
+    # The continued policy keeps the first run's initial table (seed 9) as its base.
+    policy = load_policy(more / "policy.npz")
+    assert policy.config["seed"] == 10 and policy.init.seed == 9
 
 
 @pytest.mark.parametrize(

@@ -21,6 +21,7 @@ from metawalker.runs import RunConfig, make_coder
 def policy(tmp_path_factory) -> Path:
     config = RunConfig(seed=3, tiles=TileCodingConfig(table_size=4096))
     agent = QLambdaAgent(make_coder(config), config.learner, config.seed)
+    agent.weights[[5, 17, 18, 4000]] = [-1.5, 2.0, -0.0, 7.25]  # as if learned
     path = tmp_path_factory.mktemp("policy") / "policy.npz"
     return save_policy(path, agent, config.to_dict(), learning_time_s=60.0, learning_runs=3)
 
@@ -88,15 +89,93 @@ def test_arrays_that_contradict_the_config_are_refused(
     assert needle in str(info.value)
 
 
+def test_the_fixture_stores_its_changed_weights(policy: Path) -> None:
+    loaded = load_policy(policy)
+    assert loaded.metadata["changed_weights"] == 4
+    assert loaded.weights[5] == -1.5 and loaded.weights[4000] == 7.25
+    assert np.signbit(loaded.weights[18])  # -0.0 differs from the initial weight bit for bit
+
+
+def _index(values):
+    return _scale("changed_index", np.array(values, dtype=np.uint32))
+
+
+def _value(values):
+    return _scale("changed_value", np.array(values, dtype=np.float64))
+
+
+def _init(key: str, value):
+    return lambda meta: meta["initial_weights"].update({key: value})
+
+
+@pytest.mark.parametrize(
+    ("edit_meta", "edit_arrays", "needle"),
+    [
+        (None, _index([5, 4000, 17, 18]), "changed_index is not strictly increasing"),
+        (None, _index([5, 17, 17, 4000]), "changed_index is not strictly increasing"),
+        (None, _index([5, 17, 18, 4096]), "changed_index reaches 4096, outside the table of 4096 weights"),
+        (None, _index([5, 17, 18, 2**32 - 1]), "outside the table of 4096 weights"),
+        (None, _value([1.0, np.nan, 0.0, 2.0]), "changed_value holds values that are not finite"),
+        (None, _value([1.0, np.inf, 0.0, 2.0]), "changed_value holds values that are not finite"),
+        (None, _index([5, 17, 18]), "must be one-dimensional and of one length"),
+        (
+            None,
+            lambda a: a.update(changed_index=np.array([[5, 17, 18, 4000]], dtype=np.uint32)),
+            "must be one-dimensional",
+        ),
+        (None, _scale("changed_index", np.array([5, 17, 18, 4000])), "changed_index has dtype int64"),
+        (None, _scale("changed_value", np.zeros(4, dtype=np.float32)), "changed_value has dtype float32"),
+        (lambda m: m.update(changed_weights=3), None, "metadata changed_weights 3, the arrays hold 4"),
+        (
+            None,
+            lambda a: a.update(changed_index=np.arange(4097, dtype=np.uint32), changed_value=np.zeros(4097)),
+            "4097 changed weights, more than the table of 4096",
+        ),
+        (lambda m: m.pop("initial_weights"), None, "initial_weights is missing"),
+        (_init("recipe", "random.random()"), None, "is not one this metawalker draws"),
+        (_init("seed", -1), None, "initial_weights.seed must be an integer in [0, 2^63)"),
+        (_init("seed", 1.5), None, "initial_weights.seed must be an integer"),
+        (_init("low", float("nan")), None, "initial_weights.low must be a finite number"),
+        (_init("high", -1.0), None, "initial_weights.high (-1.0) must be >= low (0.0)"),
+        (_init("size", 2048), None, "initial_weights.size 2048 is not the table size 4096"),
+        (_init("seed", 4), None, "differ from the saved ones (SHA-256)"),
+        (lambda m: m.update(weights_sha256="0" * 64), None, "differ from the saved ones (SHA-256)"),
+        (lambda m: m.update(format_version=1), None, "lacks the arrays weights"),
+        (lambda m: m.update(format_version=2.0), None, "format version 2.0"),
+    ],
+)
+def test_changed_weights_that_do_not_fit_are_refused(
+    policy: Path, tmp_path: Path, edit_meta, edit_arrays, needle: str
+) -> None:
+    bad = _rewrite(policy, tmp_path / "bad.npz", edit_meta, edit_arrays)
+    with pytest.raises(PolicyFileError) as info:
+        load_policy(bad)
+    assert needle in str(info.value)
+    assert str(bad) in str(info.value)
+
+
+def test_a_version_1_array_in_a_version_2_file_is_refused(policy: Path, tmp_path: Path) -> None:
+    bad = _rewrite(policy, tmp_path / "mixed.npz", extra={"weights": np.zeros(4096)})
+    with pytest.raises(PolicyFileError, match="arrays weights do not belong in a version-2 policy"):
+        load_policy(bad)
+
+
 def test_a_zip_bomb_is_refused_before_unpacking(policy: Path, tmp_path: Path) -> None:
     big = np.zeros(64 << 20, dtype=np.uint8)  # 64 MB that compresses to ~64 kB
     bad = _rewrite(policy, tmp_path / "extra.npz", extra={"extra": big})
     assert bad.stat().st_size < 2 << 20
     with pytest.raises(PolicyFileError, match=r"unexpected member 'extra.npy'"):
         load_policy(bad)
-    huge = _rewrite(policy, tmp_path / "weights.npz", edit_arrays=_scale("weights", np.zeros(8 << 20)))
-    with pytest.raises(PolicyFileError, match=r"weights unpack to \d+ bytes, more than the table of 4096"):
+    huge = _rewrite(policy, tmp_path / "weights.npz", extra={"weights": np.zeros(8 << 20)})
+    with pytest.raises(PolicyFileError, match=r"weights unpacks to \d+ bytes, more than the table of 4096"):
         load_policy(huge)
+    for name, big in (
+        ("changed_index", np.zeros(8 << 20, dtype=np.uint32)),
+        ("changed_value", np.zeros(8 << 20)),
+    ):
+        huge = _rewrite(policy, tmp_path / f"{name}.npz", edit_arrays=_scale(name, big))
+        with pytest.raises(PolicyFileError, match=rf"member {name} unpacks to \d+ bytes, more than the"):
+            load_policy(huge)
     meta = _rewrite(policy, tmp_path / "meta.npz", extra={"coder_lows": np.zeros(1 << 20)})
     with pytest.raises(PolicyFileError, match=r"member coder_lows unpacks to \d+ bytes"):
         load_policy(meta)

@@ -121,9 +121,16 @@ def test_learning_continues_from_a_policy_file(tmp_path: Path) -> None:
     second = learn(
         config,
         initial_weights=policy.weights,
+        weights_init=policy.init,
         initial_learning_time_s=policy.metadata["learning_time_s"],
         initial_learning_runs=policy.metadata["learning_runs"],
+        out_dir=tmp_path / "second",
     )
+    # The new file stores what differs from the first session's initial table, seed 5's.
+    again = load_policy(tmp_path / "second/policy.npz")
+    assert again.init.seed == 5 and again.config["seed"] == 6
+    assert np.array_equal(again.weights, second.agent.weights)
+    assert policy.metadata["changed_weights"] <= again.metadata["changed_weights"] < 2**20 // 10
     assert second.learning_time_s == pytest.approx(first.learning_time_s + 60.0, abs=25.0)
     # Run counts and the clock continue from the policy's.
     assert second.curve[-1].learning_runs == second.learning_runs > first.learning_runs

@@ -1,4 +1,4 @@
-"""Policy files: round trip, and refusal of corrupt, truncated, foreign and wrong-version files."""
+"""Policy files: bit-exact round trip, version 1 still read, refusal of corrupt, truncated, foreign files."""
 
 from __future__ import annotations
 
@@ -17,14 +17,24 @@ from metawalker.io.policyfile import (
     load_policy,
     save_policy,
 )
-from metawalker.runs import RunConfig, learn
+from metawalker.learning.qlambda import QLambdaAgent, WeightInit
+from metawalker.runs import LearnResult, RunConfig, learn, make_coder
+
+V1_FIXTURE = Path(__file__).parent / "data" / "policy-v1.npz"
+"""By the version-1 writer: ``RunConfig(seed=4, minutes=0.2, tiles=TileCodingConfig(table_size=1024))``."""
+V1_WEIGHTS_SHA256 = "8778c6cbef66167cbeb8ce03fd72ec63e22e70eff0aafae7ebde4006b8767f71"
 
 
 @pytest.fixture(scope="module")
-def policy_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def learned(tmp_path_factory: pytest.TempPathFactory) -> tuple[LearnResult, Path]:
     out = tmp_path_factory.mktemp("policy")
-    learn(RunConfig(seed=9, minutes=0.5), out_dir=out)
-    return out / "policy.npz"
+    result = learn(RunConfig(seed=9, minutes=0.5), out_dir=out)
+    return result, out / "policy.npz"
+
+
+@pytest.fixture(scope="module")
+def policy_path(learned: tuple[LearnResult, Path]) -> Path:
+    return learned[1]
 
 
 def _arrays(path: Path) -> dict[str, np.ndarray]:
@@ -48,7 +58,7 @@ def _rewrite(path: Path, dest: Path, edit_meta=None, edit_arrays=None, fix_check
 def test_round_trip(policy_path: Path, tmp_path: Path) -> None:
     policy = load_policy(policy_path)
     meta = policy.metadata
-    assert meta["format"] == "metawalker-policy" and meta["format_version"] == 1
+    assert meta["format"] == "metawalker-policy" and meta["format_version"] == 2
     assert meta["seed"] == 9 and meta["config"]["problem"] == "walk"
     assert "negated" in meta["symmetry"]
     assert len(policy.coder.actions) == 60
@@ -60,6 +70,98 @@ def test_round_trip(policy_path: Path, tmp_path: Path) -> None:
     ref = make_coder(fresh)
     np.testing.assert_array_equal(policy.coder.offsets, ref.offsets)
     np.testing.assert_array_equal(policy.coder.action_coords, ref.action_coords)
+
+
+def test_round_trip_is_bit_exact_and_stores_only_the_changed_weights(
+    learned: tuple[LearnResult, Path],
+) -> None:
+    result, path = learned
+    policy = load_policy(path)
+    assert policy.weights.dtype == np.float64
+    assert np.array_equal(policy.weights.view(np.uint64), result.agent.weights.view(np.uint64))
+    # The recipe rebuilds the table a fresh agent of that seed draws, bit for bit...
+    config = result.config
+    fresh = QLambdaAgent(make_coder(config), config.learner, config.seed).weights
+    assert policy.init == WeightInit(9, 0.0, 1.0, 2**20) == result.agent.init
+    assert np.array_equal(policy.init.draw(), fresh)
+    # ...and the file holds exactly the weights learning moved away from it.
+    with np.load(path, allow_pickle=False) as z:
+        index, value = z["changed_index"], z["changed_value"]
+    moved = np.flatnonzero(result.agent.weights != fresh)
+    assert 0 < index.size == policy.metadata["changed_weights"] < 2**20 // 10
+    np.testing.assert_array_equal(index, moved)
+    np.testing.assert_array_equal(value, result.agent.weights[moved])
+    assert path.stat().st_size < 12 * index.size + 8192
+
+
+def test_a_reloaded_policy_saves_to_the_same_bytes(learned: tuple[LearnResult, Path], tmp_path: Path) -> None:
+    result, path = learned
+    policy = load_policy(path)
+    again = QLambdaAgent(policy.coder, result.config.learner, 123, weights=policy.weights, init=policy.init)
+    meta = policy.metadata
+    save_policy(
+        tmp_path / "again.npz",
+        again,
+        policy.config,
+        learning_time_s=meta["learning_time_s"],
+        learning_runs=meta["learning_runs"],
+        summary=meta["summary"],
+    )
+    assert (tmp_path / "again.npz").read_bytes() == path.read_bytes()
+
+
+def test_an_agent_given_weights_without_a_recipe_is_stored_against_its_configs_seed(
+    learned: tuple[LearnResult, Path], tmp_path: Path
+) -> None:
+    result, path = learned
+    weights = load_policy(path).weights
+    agent = QLambdaAgent(result.agent.coder, result.config.learner, 0, weights=weights)
+    assert agent.init is None
+    for seed in (9, 10):  # the table it grew from, and another: stored exactly either way
+        out = save_policy(
+            tmp_path / f"s{seed}.npz",
+            agent,
+            result.config.to_dict() | {"seed": seed},
+            learning_time_s=1.0,
+            learning_runs=1,
+        )
+        loaded = load_policy(out)
+        assert loaded.init.seed == seed and np.array_equal(loaded.weights, weights)
+    assert load_policy(tmp_path / "s10.npz").metadata["changed_weights"] == 2**20
+
+
+def test_a_version_1_file_still_loads_bit_for_bit() -> None:
+    import hashlib
+
+    policy = load_policy(V1_FIXTURE)
+    assert policy.metadata["format_version"] == 1
+    assert hashlib.sha256(policy.weights.tobytes()).hexdigest() == V1_WEIGHTS_SHA256
+    assert policy.init == WeightInit(4, 0.0, 1.0, 1024)
+    with np.load(V1_FIXTURE, allow_pickle=False) as z:
+        assert "weights" in z.files and "changed_index" not in z.files
+
+
+def test_learning_continues_from_a_version_1_file_and_writes_version_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "more"
+    argv = [
+        "learn",
+        "--from",
+        str(V1_FIXTURE),
+        "--minutes",
+        "0.1",
+        "--seed",
+        "7",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
+    assert main(argv) == 0
+    capsys.readouterr()
+    policy = load_policy(out / "policy.npz")
+    assert policy.metadata["format_version"] == 2 and policy.init == WeightInit(4, 0.0, 1.0, 1024)
+    assert policy.metadata["learning_runs"] > load_policy(V1_FIXTURE).metadata["learning_runs"]
 
 
 def test_simulate_runs_a_policy_file(policy_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -83,7 +185,7 @@ def test_truncated_file_is_refused(policy_path: Path, tmp_path: Path) -> None:
 def test_corrupt_bytes_are_refused(policy_path: Path, tmp_path: Path) -> None:
     data = bytearray(policy_path.read_bytes())
     with zipfile.ZipFile(policy_path) as z:
-        info = z.getinfo("weights.npy")
+        info = z.getinfo("changed_value.npy")
     pos = info.header_offset + 200  # inside the compressed weights
     data[pos] ^= 0xFF
     bad = tmp_path / "corrupt.npz"
@@ -91,13 +193,23 @@ def test_corrupt_bytes_are_refused(policy_path: Path, tmp_path: Path) -> None:
     _refused(bad, "corrupt")
 
 
-def test_edited_weights_fail_the_checksum(policy_path: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize("name", ["changed_value", "changed_index"])
+def test_edited_weights_fail_the_checksum(policy_path: Path, tmp_path: Path, name: str) -> None:
+    def edit(arrays: dict) -> None:
+        arrays[name] = arrays[name].copy()
+        arrays[name][123] += 1
+
+    bad = _rewrite(policy_path, tmp_path / "edited.npz", edit_arrays=edit, fix_checksum=False)
+    _refused(bad, "checksum mismatch, the file is corrupt or was edited")
+
+
+def test_edited_v1_weights_fail_the_checksum(tmp_path: Path) -> None:
     def edit(arrays: dict) -> None:
         arrays["weights"] = arrays["weights"].copy()
         arrays["weights"][123] += 1.0
 
-    bad = _rewrite(policy_path, tmp_path / "edited.npz", edit_arrays=edit, fix_checksum=False)
-    _refused(bad, "checksum")
+    bad = _rewrite(V1_FIXTURE, tmp_path / "edited.npz", edit_arrays=edit, fix_checksum=False)
+    _refused(bad, "checksum mismatch")
 
 
 def test_wrong_version_is_refused(policy_path: Path, tmp_path: Path) -> None:

@@ -412,7 +412,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
     from metawalker.runs import RunConfig, learn
 
     fields: dict[str, Any] = {"seed": args.seed, "minutes": args.minutes} | _spec_values(args, LEARN_SETTINGS)
-    initial, origin, t0, runs0 = None, None, 0.0, 0
+    initial, init, origin, t0, runs0 = None, None, None, 0.0, 0
     if args.from_file:
         try:
             policy = load_policy(args.from_file)
@@ -420,7 +420,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
             raise UsageError(f"metawalker learn: {exc}") from None
         _check_rates(policy.walker_settings(), fields, args.force_rate, "learn")
         base = RunConfig.from_dict(policy.config, "policy.config")
-        initial = policy.weights
+        initial, init = policy.weights, policy.init
         t0 = float(policy.metadata.get("learning_time_s", 0.0))
         runs0 = int(policy.metadata.get("learning_runs", 0))
         origin = {
@@ -463,6 +463,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
         result = learn(
             config,
             initial_weights=initial,
+            weights_init=init,
             initial_learning_time_s=t0,
             initial_learning_runs=runs0,
             out_dir=build,

@@ -29,7 +29,7 @@ from metawalker import __version__
 from metawalker.configtools import FieldError, from_dict, to_dict
 from metawalker.io.files import write_json_atomic, write_text_atomic
 from metawalker.io.policyfile import save_policy
-from metawalker.learning.qlambda import LearnerParams, LearningController, QLambdaAgent
+from metawalker.learning.qlambda import LearnerParams, LearningController, QLambdaAgent, WeightInit
 from metawalker.learning.tilecoding import TileCoder, TileCodingConfig
 from metawalker.robot.mjcf import SimOptions
 from metawalker.robot.terrain import TileTerrain, parse_terrain
@@ -279,6 +279,7 @@ def learn(
     config: RunConfig,
     *,
     initial_weights: np.ndarray | None = None,
+    weights_init: WeightInit | None = None,
     initial_learning_time_s: float = 0.0,
     initial_learning_runs: int = 0,
     out_dir: str | Path | None = None,
@@ -289,6 +290,8 @@ def learn(
 
     :param config: the session.
     :param initial_weights: continue from these weights (a loaded policy).
+    :param weights_init: the recipe of the table ``initial_weights`` grew from
+        (the policy's ``init``), so the new policy file stores only what differs.
     :param initial_learning_time_s: learning time already behind those weights (s);
         exploration continues to decay from there.
     :param initial_learning_runs: learning runs already behind them.
@@ -300,7 +303,7 @@ def learn(
     Ctrl-C stops the session cleanly: what was learned is kept and written.
     """
     coder = make_coder(config)
-    agent = QLambdaAgent(coder, config.learner, config.seed, weights=initial_weights)
+    agent = QLambdaAgent(coder, config.learner, config.seed, weights=initial_weights, init=weights_init)
     session = Session(config, agent, initial_learning_time_s, initial_learning_runs)
     end_s = initial_learning_time_s + 60.0 * config.minutes
     curve: list[TestResult] = []

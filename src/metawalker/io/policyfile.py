@@ -16,19 +16,36 @@ compressed "bomb" is refused); then that every array fits the configuration:
 shapes, finite values, positive tile widths, the number of actions and the
 torque limit.
 
-Format version 1:
+Format version 2 (written) stores the weights sparsely. Learning changes only
+the weights of the tiles it visits, a small part of the table; the rest keep
+the values the agent's seed drew. So the file keeps the recipe of that
+initial table (metadata ``initial_weights``: seed, bounds, size, and the
+NumPy generator in words, :class:`~metawalker.learning.qlambda.WeightInit`)
+and the weights that differ from it, bit for bit. Loading draws the initial
+table again, writes the changed values back, and checks the SHA-256 of the
+whole table (metadata ``weights_sha256``), so the loaded weights are the saved
+ones, bit for bit, or the file is refused (as it would be under a NumPy that
+draws the initial table differently):
 
 ==================  ==========  ==============================================
 array               dtype       meaning
 ==================  ==========  ==============================================
-``metadata``        uint8       UTF-8 JSON (format, version, config, checksum)
-``weights``         float64     the Q-function's weights, ``(table_size,)``
+``metadata``        uint8       UTF-8 JSON (format, version, config, the initial
+                                weights' recipe, the number of changed weights,
+                                the table's SHA-256, the NumPy version, checksum)
+``changed_index``   uint32      the weights that differ from the initial table,
+                                strictly increasing, ``(n_changed,)``
+``changed_value``   float64     their values, ``(n_changed,)``
 ``coder_lows``      float64     lower end of each input range, ``(7,)``
 ``coder_inv_widths`` float64    tiles per unit of each input, ``(7,)``
 ``coder_offsets``   float64     displacement of each tiling, in tile widths, ``(n, 7)``
 ``coder_tiles``     int64       tiles per input range, ``(7,)``
 ``actions``         float64     the hip torques in N m, ``(n_actions,)``
 ==================  ==========  ==============================================
+
+Format version 1 (still read) has ``weights``, float64, the whole table
+``(table_size,)``, in place of ``changed_index`` and ``changed_value``, and
+no ``initial_weights`` or ``weights_sha256``.
 
 Inputs are the stance/swing state in the order of
 :data:`metawalker.learning.tilecoding.STATE_NAMES`, then the torque; the
@@ -50,21 +67,30 @@ import numpy as np
 from metawalker import __version__
 from metawalker.configtools import ConfigError, from_dict
 from metawalker.io.files import atomic_path
-from metawalker.learning.qlambda import GreedyPolicy, QLambdaAgent
+from metawalker.learning.qlambda import GreedyPolicy, LearnerParams, QLambdaAgent, WeightInit
 from metawalker.learning.tilecoding import STATE_NAMES, TileCoder, TileCodingConfig, action_tile_coords
 
 FORMAT = "metawalker-policy"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""The version this module writes."""
 SYMMETRY = "stance/swing state; swing-leg torque, negated on the motor when the right leg stands"
 
-ARRAYS = {
-    "weights": np.float64,
+CODER_ARRAYS = {
     "coder_lows": np.float64,
     "coder_inv_widths": np.float64,
     "coder_offsets": np.float64,
     "coder_tiles": np.int64,
     "actions": np.float64,
 }
+ARRAYS_BY_VERSION = {
+    1: {"weights": np.float64, **CODER_ARRAYS},
+    2: {"changed_index": np.uint32, "changed_value": np.float64, **CODER_ARRAYS},
+}
+"""The arrays of each format version this module reads, with their dtypes."""
+ARRAYS = ARRAYS_BY_VERSION[FORMAT_VERSION]
+"""The arrays of the version this module writes."""
+BYTES_PER_WEIGHT = {"weights": 8, "changed_index": 4, "changed_value": 8}
+"""Bytes per weight of the table's arrays: each unpacks to at most this times the table size."""
 
 
 class PolicyFileError(ValueError):
@@ -82,13 +108,25 @@ def _checksum(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> str:
     return h.hexdigest()
 
 
+def weights_digest(weights: np.ndarray) -> str:
+    """SHA-256 of a weight table's float64 bytes (little-endian), as ``weights_sha256`` records it."""
+    return hashlib.sha256(np.ascontiguousarray(weights, dtype="<f8").tobytes()).hexdigest()
+
+
 @dataclass
 class Policy:
-    """A loaded policy: weights, tile coder, actions and where it came from."""
+    """A loaded policy: weights, tile coder, actions and where it came from.
+
+    ``init`` is the recipe of the table the weights grew from: stored in a
+    version-2 file; for a version-1 file, the table its config's seed draws (a
+    fresh run's). Continued learning passes it on, so that the next policy file
+    again stores only what differs from it.
+    """
 
     weights: np.ndarray
     coder: TileCoder
     metadata: dict[str, Any]
+    init: WeightInit | None = None
 
     @property
     def config(self) -> dict[str, Any]:
@@ -105,6 +143,22 @@ class Policy:
         return GreedyPolicy(self.weights, self.coder, f"learned ({problem})" if problem else "learned")
 
 
+def config_init(config: dict[str, Any], table_size: int) -> WeightInit:
+    """The initial table a fresh run of ``config`` (a ``RunConfig`` dict) draws."""
+    learner = from_dict(LearnerParams, config.get("learner", {}), "policy.config.learner")
+    return WeightInit(int(config["seed"]), learner.init_low, learner.init_high, table_size)
+
+
+def changed_weights(weights: np.ndarray, init: WeightInit) -> tuple[np.ndarray, np.ndarray]:
+    """Indices (uint32, increasing) and values of the weights whose bits differ from ``init``'s table."""
+    base = init.draw()
+    if base.shape != weights.shape:
+        raise ValueError(f"init draws {base.size} weights, the table has {weights.size}")
+    weights = np.ascontiguousarray(weights, dtype=np.float64)
+    index = np.flatnonzero(weights.view(np.uint64) != base.view(np.uint64)).astype(np.uint32)
+    return index, weights[index]
+
+
 def save_policy(
     path: str | Path,
     agent: QLambdaAgent,
@@ -114,7 +168,11 @@ def save_policy(
     learning_runs: int,
     summary: dict[str, Any] | None = None,
 ) -> Path:
-    """Write a learner's weights and tile coder as a policy file (atomically).
+    """Write a learner's weights and tile coder as a policy file (format version 2, atomically).
+
+    The weights are stored as the recipe of the agent's initial table
+    (``agent.init``; for an agent given weights without one, the table
+    ``config``'s seed draws) and the weights that differ from it.
 
     :param path: the ``.npz`` file to write.
     :param agent: the learner.
@@ -125,8 +183,11 @@ def save_policy(
     """
     coder = agent.coder
     summary = summary or {}
+    init = agent.init or config_init(config, coder.config.table_size)
+    index, value = changed_weights(agent.weights, init)
     arrays = {
-        "weights": agent.weights,
+        "changed_index": index,
+        "changed_value": value,
         "coder_lows": coder.lows,
         "coder_inv_widths": coder.inv_widths,
         "coder_offsets": coder.offsets,
@@ -137,6 +198,7 @@ def save_policy(
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "metawalker": __version__,
+        "numpy": np.__version__,
         "symmetry": SYMMETRY,
         "state": list(STATE_NAMES),
         "config": config,
@@ -144,6 +206,9 @@ def save_policy(
         "learning_time_s": learning_time_s,
         "learning_runs": learning_runs,
         "summary": {k: summary.get(k) for k in ("final", "first_walk_minutes")},
+        "initial_weights": init.to_dict(),
+        "changed_weights": int(index.size),
+        "weights_sha256": weights_digest(agent.weights),
     }
     meta["checksum"] = _checksum(meta, arrays)
     with atomic_path(path, suffix=".npz") as tmp:
@@ -170,7 +235,7 @@ def _member_sizes(path: Path, hint: str) -> dict[str, int]:
             infos = zf.infolist()
     except (zipfile.BadZipFile, OSError, ValueError) as exc:
         raise PolicyFileError(f"{path} is not a readable policy file (corrupt zip: {exc}); {hint}") from None
-    known = {f"{name}.npy" for name in (*ARRAYS, "metadata")}
+    known = {f"{name}.npy" for arrays in ARRAYS_BY_VERSION.values() for name in (*arrays, "metadata")}
     sizes = {}
     for info in infos:
         if info.filename not in known:
@@ -178,15 +243,15 @@ def _member_sizes(path: Path, hint: str) -> dict[str, int]:
                 f"{path}: unexpected member {info.filename!r} (not a metawalker policy); {hint}"
             )
         sizes[info.filename[:-4]] = info.file_size
-    limits = {name: MAX_SMALL_ARRAY_BYTES for name in ARRAYS} | {"metadata": MAX_METADATA_BYTES}
     for name, size in sizes.items():
-        if name != "weights" and size > limits[name]:
+        limit = MAX_METADATA_BYTES if name == "metadata" else MAX_SMALL_ARRAY_BYTES
+        if name not in BYTES_PER_WEIGHT and size > limit:
             raise PolicyFileError(f"{path}: member {name} unpacks to {size} bytes, more than a policy has")
     return sizes
 
 
 def load_policy(path: str | Path) -> Policy:
-    """Load and verify a policy file; :class:`PolicyFileError` names any problem."""
+    """Load and verify a policy file (format version 1 or 2); :class:`PolicyFileError` names any problem."""
     path = Path(path)
     hint = "use a policy.npz written by 'metawalker learn'"
     if path.is_dir():
@@ -205,11 +270,12 @@ def load_policy(path: str | Path) -> Policy:
                     f"{path}: its metadata is not valid JSON (corrupt file); {hint}"
                 ) from None
             table_size = _table_size(meta)
-            if table_size is not None and sizes.get("weights", 0) > 8 * table_size + NPY_HEADER_BYTES:
-                raise PolicyFileError(
-                    f"{path}: weights unpack to {sizes['weights']} bytes, more than the table of "
-                    f"{table_size} weights its config declares (corrupt or hostile file)"
-                )
+            for name, per_weight in BYTES_PER_WEIGHT.items():
+                if table_size is not None and sizes.get(name, 0) > per_weight * table_size + NPY_HEADER_BYTES:
+                    raise PolicyFileError(
+                        f"{path}: member {name} unpacks to {sizes[name]} bytes, more than the table of "
+                        f"{table_size} weights its config declares (corrupt or hostile file)"
+                    )
             data = {name: z[name] for name in sizes if name != "metadata"}
     except PolicyFileError:
         raise
@@ -220,31 +286,107 @@ def load_policy(path: str | Path) -> Policy:
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise PolicyFileError(f"{path} is not a metawalker policy (format {meta.get('format')!r}); {hint}")
     version = meta.get("format_version")
-    if version != FORMAT_VERSION:
+    if not _int(version) or version not in ARRAYS_BY_VERSION:
         raise PolicyFileError(
             f"{path} has policy format version {version}; this metawalker ({__version__}) reads "
-            f"version {FORMAT_VERSION}: use a matching metawalker release"
+            f"versions {', '.join(map(str, ARRAYS_BY_VERSION))}: use a matching metawalker release"
         )
-    missing = sorted(set(ARRAYS) - set(data))
+    arrays = ARRAYS_BY_VERSION[version]
+    missing = sorted(set(arrays) - set(data))
     if missing:
         raise PolicyFileError(f"{path} lacks the arrays {', '.join(missing)} (corrupt file); {hint}")
-    for name, dtype in ARRAYS.items():
+    extra = sorted(set(data) - set(arrays))
+    if extra:
+        raise PolicyFileError(
+            f"{path}: arrays {', '.join(extra)} do not belong in a version-{version} policy "
+            f"(corrupt file); {hint}"
+        )
+    for name, dtype in arrays.items():
         if data[name].dtype != dtype:
             raise PolicyFileError(
                 f"{path}: array {name} has dtype {data[name].dtype}, expected "
                 f"{np.dtype(dtype)} (corrupt file)"
             )
-    if meta.get("checksum") != _checksum(meta, {k: data[k] for k in ARRAYS}):
+    if meta.get("checksum") != _checksum(meta, data):
         raise PolicyFileError(f"{path}: checksum mismatch, the file is corrupt or was edited; {hint}")
     try:
         check_arrays(meta, data)
         coder = coder_from_arrays(meta, data)
+        guess = config_init(meta["config"], coder.config.table_size) if version == 1 else None
     except (ConfigError, ValueError, KeyError, TypeError) as exc:
         raise PolicyFileError(f"{path}: inconsistent with its config ({exc}); {hint}") from None
-    weights = data["weights"]
-    if weights.shape != (coder.config.table_size,) or not np.all(np.isfinite(weights)):
-        raise PolicyFileError(f"{path}: weights do not fit the tile coder or are not finite")
-    return Policy(weights=weights, coder=coder, metadata=meta)
+    if version == 1:
+        weights = data["weights"]
+        if weights.shape != (coder.config.table_size,) or not np.all(np.isfinite(weights)):
+            raise PolicyFileError(f"{path}: weights do not fit the tile coder or are not finite")
+        return Policy(weights=weights, coder=coder, metadata=meta, init=guess)
+    try:
+        init = init_from_metadata(meta, coder.config.table_size)
+        weights = rebuild_weights(init, data["changed_index"], data["changed_value"], meta)
+    except ValueError as exc:
+        raise PolicyFileError(f"{path}: {exc} (corrupt or hostile file); {hint}") from None
+    if weights_digest(weights) != meta.get("weights_sha256"):
+        raise PolicyFileError(
+            f"{path}: the weights rebuilt from the initial-weight recipe and the changed weights differ "
+            f"from the saved ones (SHA-256); this NumPy ({np.__version__}) may draw the initial table "
+            f"differently from the one that wrote the file ({meta.get('numpy')}): load it with that NumPy"
+        )
+    return Policy(weights=weights, coder=coder, metadata=meta, init=init)
+
+
+def _int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def init_from_metadata(meta: dict[str, Any], table_size: int) -> WeightInit:
+    """The initial-weight recipe of a version-2 file's metadata; ``ValueError`` says what is wrong."""
+    rec = meta.get("initial_weights")
+    if not isinstance(rec, dict):
+        raise ValueError("metadata initial_weights is missing or not a table")
+    if rec.get("recipe") != WeightInit.RECIPE:
+        raise ValueError(f"initial_weights.recipe {rec.get('recipe')!r} is not one this metawalker draws")
+    seed, low, high, size = (rec.get(k) for k in ("seed", "low", "high", "size"))
+    if not (_int(seed) and 0 <= seed < 2**63):
+        raise ValueError(f"initial_weights.seed must be an integer in [0, 2^63), got {seed!r}")
+    for name, v in (("low", low), ("high", high)):
+        if not (isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v)):
+            raise ValueError(f"initial_weights.{name} must be a finite number, got {v!r}")
+    if not low <= high:
+        raise ValueError(f"initial_weights.high ({high}) must be >= low ({low})")
+    if size != table_size:
+        raise ValueError(f"initial_weights.size {size!r} is not the table size {table_size}")
+    return WeightInit(seed, float(low), float(high), size)
+
+
+def rebuild_weights(
+    init: WeightInit, index: np.ndarray, value: np.ndarray, meta: dict[str, Any] | None = None
+) -> np.ndarray:
+    """The weight table: ``init``'s table with ``value`` written at ``index``.
+
+    ``ValueError`` unless the indices are one-dimensional, strictly increasing
+    and inside the table, the values finite and as many (and as many as the
+    metadata's ``changed_weights``, when given).
+    """
+    if index.ndim != 1 or value.shape != index.shape:
+        raise ValueError(
+            f"changed_index {index.shape} and changed_value {value.shape} must be one-dimensional and "
+            "of one length"
+        )
+    if index.size > init.size:
+        raise ValueError(f"{index.size} changed weights, more than the table of {init.size}")
+    if meta is not None and meta.get("changed_weights") != index.size:
+        raise ValueError(
+            f"metadata changed_weights {meta.get('changed_weights')!r}, the arrays hold {index.size}"
+        )
+    if index.size and int(index[-1]) >= init.size:
+        raise ValueError(f"changed_index reaches {int(index[-1])}, outside the table of {init.size} weights")
+    if np.any(index[1:] <= index[:-1]):
+        raise ValueError("changed_index is not strictly increasing")
+    if not np.all(np.isfinite(value)):
+        raise ValueError("changed_value holds values that are not finite")
+    weights = init.draw()
+    weights[index] = value
+    return weights
 
 
 def _table_size(meta: Any) -> int | None:
@@ -263,8 +405,6 @@ def check_arrays(meta: dict[str, Any], data: dict[str, np.ndarray]) -> None:
     offsets in [0, 1), tile counts as configured; the learning time and runs
     finite and not negative.
     """
-    from metawalker.learning.qlambda import LearnerParams
-
     config = meta["config"]
     if not isinstance(config, dict):
         raise ValueError("config is not a table")
