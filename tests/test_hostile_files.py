@@ -138,6 +138,7 @@ def _init(key: str, value):
         (_init("low", float("nan")), None, "initial_weights.low must be a finite number"),
         (_init("high", -1.0), None, "initial_weights.high (-1.0) must be >= low (0.0)"),
         (_init("size", 2048), None, "initial_weights.size 2048 is not the table size 4096"),
+        (_init("size", 4096.0), None, "initial_weights.size 4096.0 is not the table size 4096"),
         (_init("seed", 4), None, "differ from the saved ones (SHA-256)"),
         (lambda m: m.update(weights_sha256="0" * 64), None, "differ from the saved ones (SHA-256)"),
         (lambda m: m.update(format_version=1), None, "lacks the arrays weights"),

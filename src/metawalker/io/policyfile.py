@@ -353,7 +353,7 @@ def init_from_metadata(meta: dict[str, Any], table_size: int) -> WeightInit:
             raise ValueError(f"initial_weights.{name} must be a finite number, got {v!r}")
     if not low <= high:
         raise ValueError(f"initial_weights.high ({high}) must be >= low ({low})")
-    if size != table_size:
+    if not _int(size) or size != table_size:
         raise ValueError(f"initial_weights.size {size!r} is not the table size {table_size}")
     return WeightInit(seed, float(low), float(high), size)
 
