@@ -67,6 +67,14 @@ def tasks_for(loaded: ExperimentFile) -> list[Task]:
     return tasks
 
 
+def _shown_path(path: Path) -> str:
+    """``path`` relative to the working directory when it lies below it, else as given."""
+    try:
+        return path.resolve().relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return str(path)
+
+
 def manifest_entry(loaded: ExperimentFile, tasks: list[Task]) -> dict[str, Any]:
     """What the report needs to know of an experiment."""
     e = loaded.experiment
@@ -76,6 +84,7 @@ def manifest_entry(loaded: ExperimentFile, tasks: list[Task]) -> dict[str, Any]:
         "sections": list(e.sections),
         "description": e.description,
         "file": loaded.path.name,
+        "path": _shown_path(loaded.path),
         "config_text": loaded.path.read_text(),
         "experiment": {k: (list(v) if isinstance(v, tuple) else v) for k, v in e.__dict__.items()},
         "run": loaded.run,

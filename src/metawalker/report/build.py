@@ -36,6 +36,11 @@ SECTION_TITLES = {
 """Sub-headings of the sections that follow another one in an experiment's part of the report."""
 
 
+
+def _config_path(exp: dict[str, Any]) -> str:
+    """Where an experiment's file was (results folders written before paths were kept: configs/)."""
+    return exp.get("path") or f"configs/{exp['file']}"
+
 def _f(x: Any, fmt: str = ".3f") -> str:
     if x is None:
         return "-"
@@ -447,7 +452,7 @@ def build_report(out: str | Path) -> Path:
         missing = len(exp["run_ids"]) - len(runs)
         rep.add(f"\n## {exp['name']}: {exp['description']}\n")
         rep.add(
-            f"`configs/{exp['file']}`, {len(runs)} of {len(exp['run_ids'])} runs finished"
+            f"`{_config_path(exp)}`, {len(runs)} of {len(exp['run_ids'])} runs finished"
             + (f" ({missing} missing or failed)" if missing else "")
             + "."
         )
@@ -498,7 +503,7 @@ def build_report(out: str | Path) -> Path:
     rep.add("\n## Configuration and software\n")
     rep.add(_table(["", "version"], [[k, v] for k, v in versions().items()]))
     for exp in manifest["experiments"]:
-        rep.add(f"\n`configs/{exp['file']}`:\n\n```toml\n{exp['config_text'].rstrip()}\n```")
+        rep.add(f"\n`{_config_path(exp)}`:\n\n```toml\n{exp['config_text'].rstrip()}\n```")
     text = "\n".join(rep.parts)
     write_text_atomic(rep.dir / "report.md", text)
     write_json_atomic(rep.dir / "results.json", rep.results)
