@@ -19,7 +19,7 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "metawalker"
 
 ROOMS = [
-    ("configtools",),
+    ("configtools", "jitcache"),
     ("robot",),
     ("sim",),
     ("task",),

@@ -19,21 +19,29 @@ Exploration is epsilon-greedy; the caller passes epsilon for each step (the
 paper's ``0.05 * 0.9999 ** t``, t in simulated seconds of learning). Random
 numbers come from a seeded NumPy generator in blocks, so one seed gives one
 result, bit for bit.
+
+The arithmetic (:func:`step`, :func:`greedy_action` and what they call) is
+plain Python over NumPy arrays, written once: :mod:`metawalker.learning.compiled`
+compiles it with Numba, which the agent uses in simulation, and the on-board
+runtime runs it as is (``QLambdaAgent(..., compiled=False)``). Importing this
+module needs neither Numba nor MuJoCo.
 """
 
 from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
-import numba
 import numpy as np
 
 from metawalker.configtools import FieldError
 from metawalker.learning.tilecoding import TileCoder, all_features
-from metawalker.task.spec import Outcome
+
+if TYPE_CHECKING:
+    from metawalker.task.spec import Outcome
 
 # Indices into the integer state vector ``ist`` of the compiled agent.
 I_NTRACE = 0  # entries in the trace
@@ -122,8 +130,8 @@ class LearnerParams:
         return asdict(self)
 
 
-@numba.njit(cache=True)
-def _q_all(w, feats, q):
+def q_all(w, feats, q):
+    """``q[a]``: the average of action a's weights (summed in tiling order, times 1/n)."""
     n_actions, n_tilings = feats.shape
     inv = 1.0 / n_tilings
     for a in range(n_actions):
@@ -133,16 +141,16 @@ def _q_all(w, feats, q):
         q[a] = s * inv
 
 
-@numba.njit(cache=True)
-def _q_one(w, feats_row):
+def q_one(w, feats_row):
+    """The average of the weights ``feats_row`` names (summed in order, divided by n)."""
     s = 0.0
     for t in range(feats_row.shape[0]):
         s += w[feats_row[t]]
     return s / feats_row.shape[0]
 
 
-@numba.njit(cache=True)
-def _argmax(q):
+def argmax(q):
+    """Index of the largest ``q``; the first of equal ones."""
     best = 0
     for a in range(1, q.shape[0]):
         if q[a] > q[best]:
@@ -150,13 +158,12 @@ def _argmax(q):
     return best
 
 
-@numba.njit(cache=True)
-def _choose(q, epsilon, rand, ist):
+def choose(q, epsilon, rand, ist):
     """Epsilon-greedy; consumes two random numbers; sets I_LAST_EXPLORED."""
     k = ist[I_RAND]
     u_explore, u_action = rand[k], rand[k + 1]
     ist[I_RAND] = k + 2
-    best = _argmax(q)
+    best = argmax(q)
     a = best
     if u_explore < epsilon:
         a = min(int(u_action * q.shape[0]), q.shape[0] - 1)
@@ -164,17 +171,16 @@ def _choose(q, epsilon, rand, ist):
     return a
 
 
-@numba.njit(cache=True)
-def _clear_trace(trace_idx, slot_of, ist):
+def clear_trace(trace_idx, slot_of, ist):
+    """Empty the eligibility trace."""
     for k in range(ist[I_NTRACE]):
         slot_of[trace_idx[k]] = -1
     ist[I_NTRACE] = 0
 
 
-@numba.njit(cache=True)
-def _update(w, sa_feats, target, alpha, trace_idx, trace_e, slot_of, ist):
+def update(w, sa_feats, target, alpha, trace_idx, trace_e, slot_of, ist):
     """Replace the trace of (s, a), then move every traced weight by alpha*delta*e."""
-    delta = target - _q_one(w, sa_feats)
+    delta = target - q_one(w, sa_feats)
     n = ist[I_NTRACE]
     for t in range(sa_feats.shape[0]):
         f = sa_feats[t]
@@ -193,8 +199,8 @@ def _update(w, sa_feats, target, alpha, trace_idx, trace_e, slot_of, ist):
     return delta
 
 
-@numba.njit(cache=True)
-def _decay_trace(decay, threshold, trace_idx, trace_e, slot_of, ist):
+def decay_trace(decay, threshold, trace_idx, trace_e, slot_of, ist):
+    """Multiply every trace by ``decay`` and drop those below ``threshold``."""
     n = ist[I_NTRACE]
     j = 0
     for k in range(n):
@@ -210,8 +216,7 @@ def _decay_trace(decay, threshold, trace_idx, trace_e, slot_of, ist):
     ist[I_NTRACE] = j
 
 
-@numba.njit(cache=True)
-def _step(
+def step(
     w,
     state,
     reward,
@@ -238,43 +243,74 @@ def _step(
 ):
     """One transition; ``mode`` is a :class:`StepMode`."""
     if mode == _TERMINAL:
-        _update(w, sa_feats, reward, alpha, trace_idx, trace_e, slot_of, ist)
-        _clear_trace(trace_idx, slot_of, ist)
+        update(w, sa_feats, reward, alpha, trace_idx, trace_e, slot_of, ist)
+        clear_trace(trace_idx, slot_of, ist)
         return -1
     all_features(state, lows, inv_widths, offsets, tiles, action_coords, table_size, feats)
-    _q_all(w, feats, q)
+    q_all(w, feats, q)
     if mode == _TRUNCATED:
-        _update(w, sa_feats, reward + gamma * q[_argmax(q)], alpha, trace_idx, trace_e, slot_of, ist)
-        _clear_trace(trace_idx, slot_of, ist)
+        update(w, sa_feats, reward + gamma * q[argmax(q)], alpha, trace_idx, trace_e, slot_of, ist)
+        clear_trace(trace_idx, slot_of, ist)
         return -1
-    a = _choose(q, epsilon, rand, ist)
+    a = choose(q, epsilon, rand, ist)
     if mode == _CONTINUE:
         # Watkins: the target uses the greedy action's value; an exploratory next
         # action cuts the trace after this update.
-        _update(w, sa_feats, reward + gamma * q[_argmax(q)], alpha, trace_idx, trace_e, slot_of, ist)
+        update(w, sa_feats, reward + gamma * q[argmax(q)], alpha, trace_idx, trace_e, slot_of, ist)
         if ist[I_LAST_EXPLORED] == 1:
-            _clear_trace(trace_idx, slot_of, ist)
+            clear_trace(trace_idx, slot_of, ist)
         else:
-            _decay_trace(gamma * lam, threshold, trace_idx, trace_e, slot_of, ist)
+            decay_trace(gamma * lam, threshold, trace_idx, trace_e, slot_of, ist)
     for t in range(sa_feats.shape[0]):
         sa_feats[t] = feats[a, t]
     ist[I_ACTION] = a
     return a
 
 
-@numba.njit(cache=True)
 def greedy_action(w, state, lows, inv_widths, offsets, tiles, action_coords, table_size, feats, q):
-    """Index of the greedy action in ``state`` (compiled); fills ``feats`` and ``q`` on the way.
+    """Index of the greedy action in ``state``; fills ``feats`` and ``q`` on the way.
 
     The tile coder's arrays come from :meth:`TileCoder.kernel_args`; ``feats``
     (n_actions x n_tilings, int64) and ``q`` (n_actions) are scratch space.
     """
     all_features(state, lows, inv_widths, offsets, tiles, action_coords, table_size, feats)
-    _q_all(w, feats, q)
-    return _argmax(q)
+    q_all(w, feats, q)
+    return argmax(q)
 
 
 RAND_BLOCK = 4096
+
+
+class Kernels(NamedTuple):
+    """The learner's arithmetic in one form: compiled (Numba) or plain Python."""
+
+    step: Callable[..., int]
+    greedy_action: Callable[..., int]
+    clear_trace: Callable[..., None]
+
+
+def _overflow_ignored(fn: Callable[..., int]) -> Callable[..., int]:
+    """``fn`` under ``np.errstate(over="ignore")``: the tile hash wraps modulo 2^64 on purpose."""
+
+    def plain(*args: Any) -> int:
+        with np.errstate(over="ignore"):
+            return fn(*args)
+
+    plain.__doc__ = fn.__doc__
+    return plain
+
+
+PLAIN = Kernels(_overflow_ignored(step), _overflow_ignored(greedy_action), clear_trace)
+"""The arithmetic as plain Python over NumPy: slow (about a millisecond a step), needs no Numba."""
+
+
+def kernels(compiled: bool = True) -> Kernels:
+    """The compiled kernels (importing Numba on first use), or :data:`PLAIN` ones."""
+    if not compiled:
+        return PLAIN
+    from metawalker.learning import compiled as jit
+
+    return Kernels(jit.step, jit.greedy_action, jit.clear_trace)
 
 
 class QLambdaAgent:
@@ -285,13 +321,24 @@ class QLambdaAgent:
     :param seed: seed of the initial weights and of exploration.
     :param weights: start from these weights instead of random ones (e.g. a
         loaded policy); copied.
+    :param compiled: run the Numba-compiled arithmetic (default); ``False``
+        runs the same arithmetic as plain Python (the on-board runtime, where
+        Numba is not installed), with the same results bit for bit.
     """
 
     def __init__(
-        self, coder: TileCoder, params: LearnerParams, seed: int, weights: np.ndarray | None = None
+        self,
+        coder: TileCoder,
+        params: LearnerParams,
+        seed: int,
+        weights: np.ndarray | None = None,
+        *,
+        compiled: bool = True,
     ) -> None:
         self.coder = coder
         self.params = params
+        self._kernels = kernels(compiled)
+        self._step_kernel = self._kernels.step
         size = coder.config.table_size
         self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(seed), 0xA6E7])))
         if weights is None:
@@ -318,7 +365,7 @@ class QLambdaAgent:
         if self._ist[I_RAND] + 2 > RAND_BLOCK:
             self._rand = self._rng.random(RAND_BLOCK)
             self._ist[I_RAND] = 0
-        return _step(
+        return self._step_kernel(
             self.weights,
             state,
             reward,
@@ -337,7 +384,7 @@ class QLambdaAgent:
 
     def begin(self, state: np.ndarray, epsilon: float) -> int:
         """Start an episode in ``state``: returns the first action index."""
-        _clear_trace(self._trace_idx, self._slot_of, self._ist)
+        self._kernels.clear_trace(self._trace_idx, self._slot_of, self._ist)
         return self._call(state, 0.0, epsilon, StepMode.BEGIN)
 
     def step(self, reward: float, state: np.ndarray, epsilon: float) -> int:
@@ -350,11 +397,11 @@ class QLambdaAgent:
 
     def abort(self) -> None:
         """End an episode without learning from its last transition."""
-        _clear_trace(self._trace_idx, self._slot_of, self._ist)
+        self._kernels.clear_trace(self._trace_idx, self._slot_of, self._ist)
 
     def greedy(self, state: np.ndarray) -> int:
         """The greedy action index for ``state`` (no learning, no exploration)."""
-        return greedy_action(self.weights, state, *self._coder_args, self._feats, self._q)
+        return self._kernels.greedy_action(self.weights, state, *self._coder_args, self._feats, self._q)
 
     @property
     def last_action_explored(self) -> bool:
@@ -400,13 +447,14 @@ class GreedyPolicy:
         self._feats = np.zeros((len(coder.actions), coder.n_tilings), dtype=np.int64)
         self._q = np.zeros(len(coder.actions))
         self._torques = coder.actions
+        self._greedy = kernels().greedy_action
 
     def reset(self, obs: np.ndarray) -> None:
         """A greedy policy keeps no memory between episodes."""
 
     def action(self, obs: np.ndarray) -> int:
         """Index of the greedy action for the stance/swing state ``obs``."""
-        return greedy_action(self._w, obs, *self._coder_args, self._feats, self._q)
+        return self._greedy(self._w, obs, *self._coder_args, self._feats, self._q)
 
     def torque(self, obs: np.ndarray) -> float:
         """Swing-leg hip torque (N m) of the greedy action."""

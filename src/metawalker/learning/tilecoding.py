@@ -17,6 +17,12 @@ Q(s, a) is the **average** of the ``n`` weights that (s, a) falls into.
 
 Evaluating Q for all actions of a state is one compiled call that also returns
 the weight indices of every action, so the learner never hashes twice.
+
+The hashing (:func:`all_features`) is plain Python over NumPy arrays and
+NumPy unsigned integers: :mod:`metawalker.learning.compiled` compiles it with
+Numba for learning in simulation, and the on-board runtime runs it as is (under
+``np.errstate(over="ignore")``: the hash multiplies modulo 2^64 on purpose), so
+both hash every state to the same weights. Importing this module needs no Numba.
 """
 
 from __future__ import annotations
@@ -24,7 +30,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-import numba
 import numpy as np
 
 from metawalker.configtools import FieldError
@@ -163,9 +168,13 @@ class TileCoder:
         )
 
     def all_features(self, state: np.ndarray) -> np.ndarray:
-        """Weight indices for every action of ``state``: shape (n_actions, n_tilings)."""
+        """Weight indices for every action of ``state``: shape (n_actions, n_tilings).
+
+        Plain Python (for inspection and tests; the learner calls the compiled form).
+        """
         out = np.empty((len(self.actions), self.n_tilings), dtype=np.int64)
-        all_features(np.ascontiguousarray(state, dtype=np.float64), *self.kernel_args(), out)
+        with np.errstate(over="ignore"):
+            all_features(np.ascontiguousarray(state, dtype=np.float64), *self.kernel_args(), out)
         return out
 
     def q_values(self, weights: np.ndarray, state: np.ndarray) -> np.ndarray:
@@ -188,16 +197,20 @@ _M2 = np.uint64(0x94D049BB133111EB)
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 
 
-@numba.njit(cache=True, inline="always")
-def _mix(h):
+def mix(h):
+    """SplitMix64's finaliser of the uint64 ``h`` (wrapping multiplication modulo 2^64)."""
     h = (h ^ (h >> np.uint64(30))) * _M1
     h = (h ^ (h >> np.uint64(27))) * _M2
     return h ^ (h >> np.uint64(31))
 
 
-@numba.njit(cache=True)
 def all_features(state, lows, inv_widths, offsets, tiles, action_coords, table_size, out):
-    """Fill ``out[a, t]`` with the weight index of (state, action a) in tiling t."""
+    """Fill ``out[a, t]`` with the weight index of (state, action a) in tiling t.
+
+    The arguments after ``state`` are :meth:`TileCoder.kernel_args`; ``out`` is
+    (n_actions, n_tilings) int64. Each input is clipped to its range; tiling t's
+    integer coordinates and its index are mixed into an index of the table.
+    """
     n_tilings = offsets.shape[0]
     n_state = state.shape[0]
     n_actions = action_coords.shape[1]
@@ -212,12 +225,12 @@ def all_features(state, lows, inv_widths, offsets, tiles, action_coords, table_s
             elif u > top:
                 u = top
             c = np.int64(np.floor(u + offsets[t, i]))
-            h = _mix(h ^ (np.uint64(c + 1) + _GOLDEN * np.uint64(i + 1)))
+            h = mix(h ^ (np.uint64(c + 1) + _GOLDEN * np.uint64(i + 1)))
         last = np.int64(-1)
         idx = np.int64(0)
         for a in range(n_actions):
             c = action_coords[t, a]
             if c != last:
-                idx = np.int64(_mix(h ^ (np.uint64(c + 7) * _GOLDEN)) % size)
+                idx = np.int64(mix(h ^ (np.uint64(c + 7) * _GOLDEN)) % size)
                 last = c
             out[a, t] = idx

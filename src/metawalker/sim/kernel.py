@@ -7,10 +7,17 @@ latches, run Meta's PD hip controller when it is switched on, integrate motor
 work and watch for falls and numerical blow-up. Nothing here knows about
 learning, rewards or episodes.
 
-Every model address the loop touches (joints, sensors, equalities, feet) is
-looked up by name when the Walker compiles its model (:func:`model_layout`) and
-passed in as an integer array, so the loop is right on every floor, whatever
-bodies the floor adds to the model.
+The robot's logic itself (heel strikes, footsteps, latches, motor work, the
+stance/swing state) is :mod:`metawalker.robot.logic`, plain Python shared with
+the on-board runtime and compiled here: this loop reads from MuJoCo what the
+hardware would read (foot switches from the touch sensors, the joint encoders,
+the body angle) and hands it over, so the robot and the simulated robot run
+the same arithmetic.
+
+Every model address the loop touches (joints, sensors, equalities) is looked up
+by name when the Walker compiles its model (:func:`model_layout`) and passed in
+as an integer array, so the loop is right on every floor, whatever bodies the
+floor adds to the model.
 
 The loop is compiled with Numba and calls MuJoCo's C ``mj_step`` directly
 through ``ctypes``, so the only per-physics-step cost beyond MuJoCo itself is a
@@ -35,6 +42,17 @@ try:
 except ImportError:  # pragma: no cover - numba is a dependency; kept for robustness
     numba = None
 
+from metawalker.jitcache import drop_stale_cache
+from metawalker.robot import logic
+from metawalker.robot.logic import (
+    KS_LOGIC_SIZE,
+    KS_STANCE,
+    LC_DT,
+    LC_SIZE,
+    OUT_LOGIC_SIZE,
+    logic_tick,
+    stance_swing_state,
+)
 from metawalker.robot.mjcf import FALL_DETECTORS, FOOT_SENSORS, SIDES
 
 
@@ -59,47 +77,29 @@ L_LATCH = 24  # equality ids of the knee latches, left then right
 L_FOOT = 26  # body ids of the feet, left then right
 L_SIZE = 28
 
-# Persistent kernel state (float64 array), reset at every episode start.
-KS_STANCE = 0  # 0 = left leg is the stance leg, 1 = right
-KS_SWITCH_L = 1  # foot switch state at the previous physics step (0/1)
-KS_SWITCH_R = 2
-KS_UNLATCH_TIMER = 3  # seconds since a pending knee release was scheduled, -1 if none
-KS_FLEXED = 4  # 1 once the swing knee has flexed past the threshold since its release
-KS_SINCE_TOUCHDOWN = 5  # seconds since the last heel strike
-KS_WORK = 6  # motor work since reset (J)
-KS_FOOTSTEPS = 7  # counted footsteps since reset
-KS_TOUCHDOWNS = 8  # heel strikes since reset (counted or not)
-KS_STATUS = 9  # a SimStatus
-KS_PD_COUNTDOWN = 10  # physics steps until the PD controller samples again
-KS_POSITIVE_WORK = 11  # positive motor work since reset (J)
-KS_SIZE = 12
+# Persistent state (float64 array), reset at every episode start: the robot's logic
+# (``KS_*`` of metawalker.robot.logic, slots 0 .. KS_LOGIC_SIZE - 1), then the simulator's.
+KS_STATUS = KS_LOGIC_SIZE  # a SimStatus
+KS_PD_COUNTDOWN = KS_LOGIC_SIZE + 1  # physics steps until the PD controller samples again
+KS_SIZE = KS_LOGIC_SIZE + 2
 
-# Configuration (float64 array), fixed for a Walker except the torque and the PD.
-CFG_DT = 0  # physics step (s)
-CFG_TORQUE = 1  # motor torque applied now (N m, tendon frame)
-CFG_TOUCH_N = 2  # foot switch / fall detector force threshold (N)
-CFG_KNEE_STRAIGHT = 3  # knee angle below which the knee counts as straight (rad)
-CFG_KNEE_FLEXED = 4  # flexion that arms the re-latch (rad)
-CFG_MIN_STEP = 5  # minimum forward distance of the landing foot (m)
-CFG_MAX_HIP_ANGLE = 6  # a footstep with a larger inter-leg angle does not count (rad)
-CFG_UNLATCH_DELAY = 7  # delay of the swing knee release after heel strike (s)
-CFG_MIN_INTERVAL = 8  # minimum time between heel strikes (s)
-CFG_MAX_SPEED = 9  # any |qvel| above this is a blow-up (m/s or rad/s)
-CFG_PD_EVERY = 10  # physics steps between PD samples; 0: the PD is off, the torque is held
-CFG_PD_KP = 11  # PD gain on the swing thigh's lead over the stance thigh (N m/rad)
-CFG_PD_KD = 12  # PD gain on its rate (N m s/rad)
-CFG_PD_REF = 13  # PD reference lead (rad)
-CFG_TORQUE_LIMIT = 14  # motor torque limit (N m)
-CFG_SIZE = 15
+# Configuration (float64 array), fixed for a Walker except the torque and the PD: the
+# robot's logic (``LC_*`` of metawalker.robot.logic), then the simulator's.
+CFG_DT = LC_DT  # physics step (s)
+CFG_TORQUE = LC_SIZE  # motor torque applied now (N m, tendon frame)
+CFG_TOUCH_N = LC_SIZE + 1  # foot switch / fall detector force threshold (N)
+CFG_MAX_SPEED = LC_SIZE + 2  # any |qvel| above this is a blow-up (m/s or rad/s)
+CFG_PD_EVERY = LC_SIZE + 3  # physics steps between PD samples; 0: the PD is off, the torque is held
+CFG_PD_KP = LC_SIZE + 4  # PD gain on the swing thigh's lead over the stance thigh (N m/rad)
+CFG_PD_KD = LC_SIZE + 5  # PD gain on its rate (N m s/rad)
+CFG_PD_REF = LC_SIZE + 6  # PD reference lead (rad)
+CFG_TORQUE_LIMIT = LC_SIZE + 7  # motor torque limit (N m)
+CFG_SIZE = LC_SIZE + 8
 
-# Per-call output (float64 array).
-OUT_FOOTSTEPS = 0  # counted footsteps in this control step
-OUT_STEP_LENGTH = 1  # summed length of those footsteps (m)
-OUT_TOUCHDOWNS = 2  # heel strikes in this control step (counted or not)
-OUT_WORK = 3  # motor work in this control step (J)
-OUT_STATUS = 4  # a SimStatus
-OUT_STRETCHED = 5  # heel strikes not counted because of the hip-angle rule
-OUT_SIZE = 6
+# Per-call output (float64 array): the robot's measures (``OUT_*`` of metawalker.robot.logic),
+# then what the physics says.
+OUT_STATUS = OUT_LOGIC_SIZE  # a SimStatus
+OUT_SIZE = OUT_LOGIC_SIZE + 1
 
 # Stance/swing state written after each call (the learner's 6-D state).
 OBS_SIZE = 6
@@ -137,6 +137,16 @@ def _jit(fn: Callable) -> Callable:
     return numba.njit(cache=True)(fn) if numba is not None else fn
 
 
+if numba is not None:
+    # The robot's logic is plain Python shared with the on-board runtime, compiled
+    # here where the loop calls it (and the cache dropped when its source changed).
+    from numba.extending import register_jitable
+
+    for _shared in (logic.logic_tick, logic.step_length, logic.stance_swing_state):
+        register_jitable(_shared)
+    drop_stale_cache(__file__, [logic.__file__])
+
+
 def _load_mj_step() -> Callable | None:
     if numba is None:
         return None
@@ -161,15 +171,21 @@ def _load_mj_step() -> Callable | None:
 @_jit
 def _write_obs(qpos, qvel, lay, stance, obs):
     """Write the stance/swing state: absolute angles (rad) and rates (rad/s) of the
-    stance thigh, swing thigh and swing shank."""
-    swing = 1 - stance
-    pitch, pitch_v = qpos[lay[L_QPITCH]], qvel[lay[L_VPITCH]]
-    obs[0] = pitch + qpos[lay[L_QHIP + stance]]
-    obs[1] = pitch_v + qvel[lay[L_VHIP + stance]]
-    obs[2] = pitch + qpos[lay[L_QHIP + swing]]
-    obs[3] = pitch_v + qvel[lay[L_VHIP + swing]]
-    obs[4] = obs[2] + qpos[lay[L_QKNEE + swing]]
-    obs[5] = obs[3] + qvel[lay[L_VKNEE + swing]]
+    stance thigh, swing thigh and swing shank (:func:`metawalker.robot.logic.stance_swing_state`)."""
+    stance_swing_state(
+        qpos[lay[L_QPITCH]],
+        qpos[lay[L_QHIP]],
+        qpos[lay[L_QHIP + 1]],
+        qpos[lay[L_QKNEE]],
+        qpos[lay[L_QKNEE + 1]],
+        qvel[lay[L_VPITCH]],
+        qvel[lay[L_VHIP]],
+        qvel[lay[L_VHIP + 1]],
+        qvel[lay[L_VKNEE]],
+        qvel[lay[L_VKNEE + 1]],
+        stance,
+        obs,
+    )
 
 
 @_jit
@@ -195,7 +211,6 @@ def _control_step(
     qvel,
     sensordata,
     eq_active,
-    xpos,
     ctrl,
     lay,
     ks,
@@ -203,11 +218,19 @@ def _control_step(
     out,
     obs,
 ):
-    dt = cfg[CFG_DT]
     touch = cfg[CFG_TOUCH_N]
     pd_every = int(cfg[CFG_PD_EVERY])
     nv = qvel.shape[0]
     q_z = lay[L_QZ]
+    q_pitch, q_hip_l, q_hip_r, q_knee_l, q_knee_r = (
+        lay[L_QPITCH],
+        lay[L_QHIP],
+        lay[L_QHIP + 1],
+        lay[L_QKNEE],
+        lay[L_QKNEE + 1],
+    )
+    latch_l, latch_r = lay[L_LATCH], lay[L_LATCH + 1]
+    first_fall = lay[L_FALL_FIRST]
     for i in range(OUT_SIZE):
         out[i] = 0.0
     status = _RUNNING
@@ -219,8 +242,11 @@ def _control_step(
                 ks[KS_PD_COUNTDOWN] = pd_every
             ks[KS_PD_COUNTDOWN] -= 1.0
         torque = cfg[CFG_TORQUE]
+        # The joint angles of the state the sensors will describe after the step
+        # (MuJoCo computes them before integrating): the step length's instant.
+        prev_body, prev_hip_l, prev_hip_r = qpos[q_pitch], qpos[q_hip_l], qpos[q_hip_r]
+        prev_knee_l, prev_knee_r = qpos[q_knee_l], qpos[q_knee_r]
         step_fn(model_ptr, data_ptr)
-        ks[KS_SINCE_TOUCHDOWN] += dt
         # Numerical blow-up: non-finite or runaway velocities.
         for j in range(nv):
             v = qvel[j]
@@ -230,60 +256,38 @@ def _control_step(
             status = _BLEW_UP
         if status != _RUNNING:
             break
-        power = torque * (qvel[lay[L_VHIP]] - qvel[lay[L_VHIP + 1]])
-        dw = abs(power) * dt
-        out[OUT_WORK] += dw
-        ks[KS_WORK] += dw
-        if power > 0.0:
-            ks[KS_POSITIVE_WORK] += power * dt
-        first = lay[L_FALL_FIRST]
-        for s in range(first, first + lay[L_FALL_COUNT]):
+        # What the robot's hardware reads: foot switches, fall detectors, encoders.
+        fallen = False
+        for s in range(first_fall, first_fall + lay[L_FALL_COUNT]):
             if sensordata[s] > touch:
-                status = _FELL
-        if status != _RUNNING:
-            break
-        stance = int(ks[KS_STANCE])
-        swing = 1 - stance
+                fallen = True
         on_l = 1.0 if sensordata[lay[L_HEEL]] + sensordata[lay[L_TOE]] > touch else 0.0
         on_r = 1.0 if sensordata[lay[L_HEEL + 1]] + sensordata[lay[L_TOE + 1]] > touch else 0.0
-        swing_on = on_r if swing == 1 else on_l
-        swing_was_on = ks[KS_SWITCH_R] if swing == 1 else ks[KS_SWITCH_L]
-        if swing_on > 0.0 and swing_was_on == 0.0 and ks[KS_SINCE_TOUCHDOWN] >= cfg[CFG_MIN_INTERVAL]:
-            # A heel strike: the swing knee is straight and the foot lands ahead.
-            step = xpos[lay[L_FOOT + swing], 0] - xpos[lay[L_FOOT + stance], 0]
-            if qpos[lay[L_QKNEE + swing]] <= cfg[CFG_KNEE_STRAIGHT] and step >= cfg[CFG_MIN_STEP]:
-                ks[KS_STANCE] = swing
-                eq_active[lay[L_LATCH + swing]] = 1
-                ks[KS_UNLATCH_TIMER] = 0.0
-                ks[KS_FLEXED] = 0.0
-                ks[KS_SINCE_TOUCHDOWN] = 0.0
-                ks[KS_TOUCHDOWNS] += 1.0
-                out[OUT_TOUCHDOWNS] += 1.0
-                if abs(qpos[lay[L_QHIP]] - qpos[lay[L_QHIP + 1]]) <= cfg[CFG_MAX_HIP_ANGLE]:
-                    ks[KS_FOOTSTEPS] += 1.0
-                    out[OUT_FOOTSTEPS] += 1.0
-                    out[OUT_STEP_LENGTH] += step
-                else:
-                    out[OUT_STRETCHED] += 1.0
-                stance = swing
-                swing = 1 - stance
-        ks[KS_SWITCH_L] = on_l
-        ks[KS_SWITCH_R] = on_r
-        # Knee latch of the swing leg: release shortly after heel strike, re-latch
-        # once the knee has flexed and swung back to straight.
-        latch = lay[L_LATCH + swing]
-        if ks[KS_UNLATCH_TIMER] >= 0.0:
-            if ks[KS_UNLATCH_TIMER] >= cfg[CFG_UNLATCH_DELAY]:
-                eq_active[latch] = 0
-                ks[KS_UNLATCH_TIMER] = -1.0
-            else:
-                ks[KS_UNLATCH_TIMER] += dt
-        elif eq_active[latch] == 0:
-            knee = qpos[lay[L_QKNEE + swing]]
-            if knee > cfg[CFG_KNEE_FLEXED]:
-                ks[KS_FLEXED] = 1.0
-            elif ks[KS_FLEXED] > 0.0 and knee <= cfg[CFG_KNEE_STRAIGHT]:
-                eq_active[latch] = 1
+        if logic_tick(
+            ks,
+            cfg,
+            out,
+            eq_active,
+            latch_l,
+            latch_r,
+            torque,
+            fallen,
+            on_l,
+            on_r,
+            qpos[q_hip_l],
+            qpos[q_hip_r],
+            qpos[q_knee_l],
+            qpos[q_knee_r],
+            qvel[lay[L_VHIP]],
+            qvel[lay[L_VHIP + 1]],
+            prev_body,
+            prev_hip_l,
+            prev_hip_r,
+            prev_knee_l,
+            prev_knee_r,
+        ):
+            status = _FELL
+            break
     ks[KS_STATUS] = status
     out[OUT_STATUS] = status
     _write_obs(qpos, qvel, lay, int(ks[KS_STANCE]), obs)
@@ -303,7 +307,7 @@ def make_stepper(model: mujoco.MjModel, data: mujoco.MjData, compiled: bool = Tr
     The compiled kernel when available (and ``compiled``), else the identical
     Python loop around ``mujoco.mj_step``.
     """
-    views = (data.qpos, data.qvel, data.sensordata, data.eq_active, data.xpos, data.ctrl)
+    views = (data.qpos, data.qvel, data.sensordata, data.eq_active, data.ctrl)
     if compiled and COMPILED:
         kernel = _control_step
         fn, mp, dp = MJ_STEP, model._address, data._address

@@ -19,12 +19,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Literal, NamedTuple, Protocol
 
 import mujoco
 import numpy as np
 
+from metawalker.robot import logic as L  # noqa: N812 - the logic's layout constants read as L.KS_STANCE
+from metawalker.robot.logic import DEFAULT_CONTROL_HZ, GaitLogic, Readings, steps_per_control
 from metawalker.robot.mjcf import TILE_HALF_DEPTH_M, SimOptions, build_mjcf, ramp_box_pose
 from metawalker.robot.params import GRAVITY_MPS2, META, RobotParams
 from metawalker.robot.terrain import FlatTerrain, RampTerrain, Terrain, TileTerrain
@@ -32,9 +34,6 @@ from metawalker.sim import kernel as K  # noqa: N812 - the kernel layout constan
 from metawalker.sim.kernel import SimStatus
 
 Side = Literal["L", "R"]
-
-DEFAULT_CONTROL_HZ = 25.0
-"""Default control rate of the hip controller (Hz). *[choice]*, see ``docs/learner.md``."""
 
 MAX_PENETRATION_M = 0.03
 """A foot deeper than this in the floor is a numerical blow-up (m)."""
@@ -61,46 +60,6 @@ class InitialCondition:
 
 PAPER_INITIAL = InitialCondition()
 """Left leg 0.17 rad, right leg -0.5 rad, 0.55 rad/s for all bodies."""
-
-
-@dataclass(frozen=True)
-class GaitLogic:
-    """The robot's own low-level logic, run at physics rate.
-
-    :param touch_threshold_n: normal force above which a foot switch (or a fall
-        detector) reads "contact" (N). *[choice]*
-    :param knee_straight_rad: knee angle below which a knee counts as straight (rad).
-    :param knee_flexed_rad: flexion after which a released knee re-latches on
-        reaching straight again (rad). *[choice]*
-    :param min_step_length_m: a heel strike needs the landing foot at least this far
-        ahead of the stance foot (m). *[choice]*, see ``docs/model.md``.
-    :param max_hip_angle_rad: a heel strike with a larger angle between the thighs
-        is not counted as a footstep (the paper's 1.2 rad rule).
-    :param knee_release_delay_s: delay between heel strike and releasing the new
-        swing leg's knee latch (s). *[choice]*
-    :param min_step_interval_s: heel strikes closer together than this are ignored
-        (switch debouncing, s). *[choice]*
-    :param max_speed: any generalized velocity above this (m/s or rad/s) is a
-        numerical blow-up.
-    """
-
-    touch_threshold_n: float = 0.5
-    knee_straight_rad: float = 0.02
-    knee_flexed_rad: float = 0.1
-    min_step_length_m: float = 0.1
-    max_hip_angle_rad: float = 1.2
-    knee_release_delay_s: float = 0.0
-    min_step_interval_s: float = 0.1
-    max_speed: float = 100.0
-
-    def validate(self) -> None:
-        """Raise ``ValueError`` naming the first impossible value."""
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not math.isfinite(value) or value < 0:
-                raise ValueError(f"gait.{f.name} must be a finite value >= 0, got {value}")
-        if self.max_speed <= 0 or self.max_hip_angle_rad <= 0:
-            raise ValueError("gait.max_speed and gait.max_hip_angle_rad must be > 0")
 
 
 class StepResult(NamedTuple):
@@ -193,35 +152,6 @@ class WalkerState:
     motor_work_j: float
 
 
-def steps_per_control(control_dt_s: float, physics_dt_s: float) -> int:
-    """Whole number of physics steps in one control step; ``ValueError`` otherwise."""
-    if not (control_dt_s > 0 and math.isfinite(control_dt_s)):
-        raise ValueError(f"control step must be a positive time, got {control_dt_s} s")
-    ratio = control_dt_s / physics_dt_s
-    n = round(ratio)
-    if n < 1 or abs(ratio - n) > 1e-6 * max(1.0, ratio):
-        raise ValueError(
-            f"the physics step ({physics_dt_s * 1e3:g} ms) does not divide the control "
-            f"step ({control_dt_s * 1e3:.6g} ms = {1 / control_dt_s:g} Hz); control rates that "
-            f"fit are "
-            f"{_nearby_rates(physics_dt_s, control_dt_s)}"
-        )
-    return n
-
-
-def _nearby_rates(physics_dt_s: float, control_dt_s: float) -> str:
-    good = [hz for hz in range(10, 201) if abs(round(1 / (hz * physics_dt_s)) * hz * physics_dt_s - 1) < 1e-9]
-    near = sorted(good, key=lambda hz: abs(hz - 1 / control_dt_s))[:3]
-    if not near:  # e.g. a 3 ms step: no whole rate between 10 and 200 Hz fits it
-        steps = [dt for dt in (0.0005, 0.001, 0.002, 0.004, 0.005) if dt <= control_dt_s]
-        fits = [dt for dt in steps if abs(round(control_dt_s / dt) * dt - control_dt_s) < 1e-9]
-        return (
-            f"none between 10 and 200 Hz with a {physics_dt_s * 1e3:g} ms physics step; physics steps that "
-            f"divide the control step: {', '.join(f'{dt * 1e3:g} ms' for dt in fits) or 'none'}"
-        )
-    return ", ".join(f"{hz} Hz" for hz in sorted(near)) + " (or a physics step that divides the control step)"
-
-
 class Walker:
     """Meta on a floor, stepped by control steps with a given hip torque.
 
@@ -272,14 +202,8 @@ class Walker:
         self._obs = np.zeros(K.OBS_SIZE)
         g = self.gait
         self._cfg = np.zeros(K.CFG_SIZE)
-        self._cfg[K.CFG_DT] = self.physics.physics_dt_s
+        L.logic_config(self._cfg, g, self.physics.physics_dt_s, params)
         self._cfg[K.CFG_TOUCH_N] = g.touch_threshold_n
-        self._cfg[K.CFG_KNEE_STRAIGHT] = g.knee_straight_rad
-        self._cfg[K.CFG_KNEE_FLEXED] = g.knee_flexed_rad
-        self._cfg[K.CFG_MIN_STEP] = g.min_step_length_m
-        self._cfg[K.CFG_MAX_HIP_ANGLE] = g.max_hip_angle_rad
-        self._cfg[K.CFG_UNLATCH_DELAY] = g.knee_release_delay_s
-        self._cfg[K.CFG_MIN_INTERVAL] = g.min_step_interval_s
         self._cfg[K.CFG_MAX_SPEED] = g.max_speed
         self._cfg[K.CFG_TORQUE_LIMIT] = self.torque_limit_nm
         self._tile_geoms: np.ndarray | None = None
@@ -369,10 +293,7 @@ class Walker:
         d.qvel[self._v_pitch] = w
         mujoco.mj_forward(m, d)
         self._ks[:] = 0.0
-        self._ks[K.KS_STANCE] = stance
-        self._ks[K.KS_SWITCH_L if stance == 0 else K.KS_SWITCH_R] = 1.0
-        self._ks[K.KS_UNLATCH_TIMER] = -1.0
-        self._ks[K.KS_SINCE_TOUCHDOWN] = 1.0
+        L.reset_logic(self._ks, stance)
         self._cfg[K.CFG_TORQUE] = 0.0
         K.write_obs(d.qpos, d.qvel, self._lay, stance, self._obs)
         self._steps = 0
@@ -399,7 +320,7 @@ class Walker:
         self._steps = snap.control_steps
         self._status = snap.status
         self._start_x = snap.start_x_m
-        K.write_obs(self.data.qpos, self.data.qvel, self._lay, int(self._ks[K.KS_STANCE]), self._obs)
+        K.write_obs(self.data.qpos, self.data.qvel, self._lay, int(self._ks[L.KS_STANCE]), self._obs)
         return self._obs
 
     def set_gait_state(
@@ -427,12 +348,12 @@ class Walker:
         d.eq_active[lay[K.L_LATCH + s]] = 1
         d.eq_active[lay[K.L_LATCH + 1 - s]] = 1 if swing_knee_latched else 0
         left, right = self.foot_switches()
-        ks[K.KS_STANCE] = s
-        ks[K.KS_SWITCH_L], ks[K.KS_SWITCH_R] = float(left), float(right)
+        ks[L.KS_STANCE] = s
+        ks[L.KS_SWITCH_L], ks[L.KS_SWITCH_R] = float(left), float(right)
         delay = self.gait.knee_release_delay_s
-        ks[K.KS_UNLATCH_TIMER] = -1.0 if knee_release_in_s is None else max(0.0, delay - knee_release_in_s)
-        ks[K.KS_FLEXED] = 1.0 if swing_knee_flexed else 0.0
-        ks[K.KS_SINCE_TOUCHDOWN] = since_heel_strike_s
+        ks[L.KS_UNLATCH_TIMER] = -1.0 if knee_release_in_s is None else max(0.0, delay - knee_release_in_s)
+        ks[L.KS_FLEXED] = 1.0 if swing_knee_flexed else 0.0
+        ks[L.KS_SINCE_TOUCHDOWN] = since_heel_strike_s
         K.write_obs(d.qpos, d.qvel, lay, s, self._obs)
         return self._obs
 
@@ -541,10 +462,10 @@ class Walker:
             status = SimStatus.BLEW_UP
         self._status = SimStatus(status)
         return StepResult(
-            int(out[K.OUT_FOOTSTEPS]),
-            float(out[K.OUT_STEP_LENGTH]),
-            int(out[K.OUT_TOUCHDOWNS]),
-            float(out[K.OUT_WORK]),
+            int(out[L.OUT_FOOTSTEPS]),
+            float(out[L.OUT_STEP_LENGTH]),
+            int(out[L.OUT_TOUCHDOWNS]),
+            float(out[L.OUT_WORK]),
             float(d.qpos[self._q_x] - x0),
             self._status,
         )
@@ -556,7 +477,7 @@ class Walker:
         stance leg, whichever leg that is: the motor torque is negated when the
         right leg stands (the paper's mirroring).
         """
-        return self.step(-swing_torque_nm if self._ks[K.KS_STANCE] != 0 else swing_torque_nm)
+        return self.step(-swing_torque_nm if self._ks[L.KS_STANCE] != 0 else swing_torque_nm)
 
     # ------------------------------------------------------------------ readings
     @property
@@ -576,12 +497,12 @@ class Walker:
     @property
     def stance(self) -> Side:
         """The current stance leg."""
-        return "L" if self._ks[K.KS_STANCE] == 0 else "R"
+        return "L" if self._ks[L.KS_STANCE] == 0 else "R"
 
     @property
     def mirrored(self) -> bool:
         """True when the right leg is the stance leg (the learner's mirrored case)."""
-        return self._ks[K.KS_STANCE] != 0
+        return self._ks[L.KS_STANCE] != 0
 
     @property
     def control_steps(self) -> int:
@@ -622,22 +543,22 @@ class Walker:
     @property
     def footsteps(self) -> int:
         """Counted footsteps since reset."""
-        return int(self._ks[K.KS_FOOTSTEPS])
+        return int(self._ks[L.KS_FOOTSTEPS])
 
     @property
     def touchdowns(self) -> int:
         """Heel strikes since reset, counted as footsteps or not."""
-        return int(self._ks[K.KS_TOUCHDOWNS])
+        return int(self._ks[L.KS_TOUCHDOWNS])
 
     @property
     def motor_work_j(self) -> float:
         """Motor work since reset (J): integral of ``|torque * hip angular velocity|``."""
-        return float(self._ks[K.KS_WORK])
+        return float(self._ks[L.KS_WORK])
 
     @property
     def positive_work_j(self) -> float:
         """Positive motor work since reset (J): integral of ``max(torque * hip angular velocity, 0)``."""
-        return float(self._ks[K.KS_POSITIVE_WORK])
+        return float(self._ks[L.KS_POSITIVE_WORK])
 
     @property
     def cost_of_transport(self) -> float:
@@ -696,6 +617,37 @@ class Walker:
         return (
             bool(s[lay[K.L_HEEL]] + s[lay[K.L_TOE]] > thr),
             bool(s[lay[K.L_HEEL + 1]] + s[lay[K.L_TOE + 1]] > thr),
+        )
+
+    def readings(self) -> Readings:
+        """What the robot's hardware reads now, as the physics loop's logic read it.
+
+        Foot switches and fall detectors from the touch sensors (MuJoCo computes
+        them at the start of a physics step, so after a step they describe the
+        contact one step back), the body's absolute angle and rate, the hip and
+        knee encoders and their rates, and the hip's forward position (m). Inside
+        :meth:`step_traced`'s callback these are the inputs the loop's logic had at
+        that physics step, bit for bit; :mod:`metawalker.runtime` takes them.
+        """
+        q, v, s, lay = self.data.qpos, self.data.qvel, self.data.sensordata, self._lay
+        thr = self.gait.touch_threshold_n
+        first = int(lay[K.L_FALL_FIRST])
+        left, right = self.foot_switches()
+        return Readings(
+            foot_switch_l=left,
+            foot_switch_r=right,
+            body_rad=float(q[self._q_pitch]),
+            hip_l_rad=float(q[lay[K.L_QHIP]]),
+            hip_r_rad=float(q[lay[K.L_QHIP + 1]]),
+            knee_l_rad=float(q[lay[K.L_QKNEE]]),
+            knee_r_rad=float(q[lay[K.L_QKNEE + 1]]),
+            body_rate_rps=float(v[self._v_pitch]),
+            hip_rate_l_rps=float(v[lay[K.L_VHIP]]),
+            hip_rate_r_rps=float(v[lay[K.L_VHIP + 1]]),
+            knee_rate_l_rps=float(v[lay[K.L_VKNEE]]),
+            knee_rate_r_rps=float(v[lay[K.L_VKNEE + 1]]),
+            fallen=bool(any(s[first + i] > thr for i in range(int(lay[K.L_FALL_COUNT])))),
+            hip_x_m=float(q[self._q_x]),
         )
 
     def state(self) -> WalkerState:

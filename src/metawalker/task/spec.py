@@ -18,10 +18,10 @@ from dataclasses import dataclass
 from typing import Any
 
 from metawalker.configtools import FieldError
+from metawalker.robot.logic import DEFAULT_CONTROL_HZ, steps_per_control
 from metawalker.robot.mjcf import SimOptions
 from metawalker.robot.params import META
 from metawalker.robot.terrain import parse_terrain
-from metawalker.sim.walker import DEFAULT_CONTROL_HZ, steps_per_control
 from metawalker.task.rewards import PROBLEMS, WALK_FOOTSTEP_REWARD, RewardScheme, reward_scheme
 
 

@@ -1,0 +1,403 @@
+"""Meta's own low-level logic: what its electronics do at every hardware tick.
+
+One implementation, in plain Python arithmetic over NumPy arrays, for two
+users: the simulator's compiled physics loop (:mod:`metawalker.sim.kernel`
+compiles these functions with Numba and calls them after every MuJoCo step)
+and the on-board runtime (:mod:`metawalker.runtime`, which calls them as they
+are, from the robot's sensor readings). So the robot does exactly what the
+simulated robot does, bit for bit, given the same readings.
+
+At every hardware tick (every physics step in the simulation, 0.5 ms by default):
+
+* the clock since the last heel strike advances; motor work is integrated as
+  ``|torque * (left hip rate - right hip rate)| * dt``;
+* a **heel strike** is the swing foot's switch closing while its knee is
+  straight and the foot lands at least ``min_step_length_m`` ahead of the
+  stance foot, at least ``min_step_interval_s`` after the previous one. Then
+  the legs swap roles, the new stance knee latches and the new swing knee is
+  released (after ``knee_release_delay_s``). It counts as a **footstep**
+  unless the angle between the thighs exceeds ``max_hip_angle_rad``;
+* a released swing knee **re-latches** once it has flexed past
+  ``knee_flexed_rad`` and come back to straight.
+
+Everything here is a function of what the hardware reads (:class:`Readings`):
+the foot switches, the joint encoders and the body's absolute angle. The step
+length is forward kinematics of the joint angles (the ankles' horizontal
+distance), not a world position.
+
+The logic's state is a float64 array with the ``KS_*`` layout, its settings a
+float64 array with the ``LC_*`` layout (:func:`logic_config`), its measures of
+the current control step a float64 array with the ``OUT_*`` layout.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import NamedTuple
+
+import numpy as np
+
+from metawalker.robot.params import META, RobotParams
+
+DEFAULT_CONTROL_HZ = 25.0
+"""Default control rate of the hip controller (Hz). *[choice]*, see ``docs/learner.md``."""
+
+# Logic state (float64 array), reset at every episode start (reset_logic).
+KS_STANCE = 0  # 0 = left leg is the stance leg, 1 = right
+KS_SWITCH_L = 1  # foot switch state at the previous tick (0/1)
+KS_SWITCH_R = 2
+KS_UNLATCH_TIMER = 3  # seconds since a pending knee release was scheduled, -1 if none
+KS_FLEXED = 4  # 1 once the swing knee has flexed past the threshold since its release
+KS_SINCE_TOUCHDOWN = 5  # seconds since the last heel strike
+KS_WORK = 6  # motor work since reset (J)
+KS_FOOTSTEPS = 7  # counted footsteps since reset
+KS_TOUCHDOWNS = 8  # heel strikes since reset (counted or not)
+KS_POSITIVE_WORK = 9  # positive motor work since reset (J)
+KS_LOGIC_SIZE = 10
+
+# Settings (float64 array), from GaitLogic, the robot's legs and the tick (logic_config).
+LC_DT = 0  # hardware tick: the physics step (s)
+LC_KNEE_STRAIGHT = 1  # knee angle below which the knee counts as straight (rad)
+LC_KNEE_FLEXED = 2  # flexion that arms the re-latch (rad)
+LC_MIN_STEP = 3  # minimum forward distance of the landing foot (m)
+LC_MAX_HIP_ANGLE = 4  # a footstep with a larger inter-leg angle does not count (rad)
+LC_UNLATCH_DELAY = 5  # delay of the swing knee release after heel strike (s)
+LC_MIN_INTERVAL = 6  # minimum time between heel strikes (s)
+LC_THIGH_M = 7  # hip to knee (m)
+LC_SHANK_M = 8  # knee to ankle (m)
+LC_SIZE = 9
+
+# Measures of the current control step (float64 array), zeroed at each control step's start.
+OUT_FOOTSTEPS = 0  # counted footsteps
+OUT_STEP_LENGTH = 1  # summed length of those footsteps (m)
+OUT_TOUCHDOWNS = 2  # heel strikes (counted or not)
+OUT_WORK = 3  # motor work (J)
+OUT_STRETCHED = 4  # heel strikes not counted because of the hip-angle rule
+OUT_LOGIC_SIZE = 5
+
+
+@dataclass(frozen=True)
+class GaitLogic:
+    """The robot's own low-level logic, run at the hardware (physics) rate.
+
+    :param touch_threshold_n: normal force above which a foot switch (or a fall
+        detector) reads "contact" (N). *[choice]* (On the robot: the switch's own.)
+    :param knee_straight_rad: knee angle below which a knee counts as straight (rad).
+    :param knee_flexed_rad: flexion after which a released knee re-latches on
+        reaching straight again (rad). *[choice]*
+    :param min_step_length_m: a heel strike needs the landing foot at least this far
+        ahead of the stance foot (m). *[choice]*, see ``docs/model.md``.
+    :param max_hip_angle_rad: a heel strike with a larger angle between the thighs
+        is not counted as a footstep (the paper's 1.2 rad rule).
+    :param knee_release_delay_s: delay between heel strike and releasing the new
+        swing leg's knee latch (s). *[choice]*
+    :param min_step_interval_s: heel strikes closer together than this are ignored
+        (switch debouncing, s). *[choice]*
+    :param max_speed: any generalized velocity above this (m/s or rad/s) is a
+        numerical blow-up (the simulator's check; the robot has none).
+    """
+
+    touch_threshold_n: float = 0.5
+    knee_straight_rad: float = 0.02
+    knee_flexed_rad: float = 0.1
+    min_step_length_m: float = 0.1
+    max_hip_angle_rad: float = 1.2
+    knee_release_delay_s: float = 0.0
+    min_step_interval_s: float = 0.1
+    max_speed: float = 100.0
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first impossible value."""
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not math.isfinite(value) or value < 0:
+                raise ValueError(f"gait.{f.name} must be a finite value >= 0, got {value}")
+        if self.max_speed <= 0 or self.max_hip_angle_rad <= 0:
+            raise ValueError("gait.max_speed and gait.max_hip_angle_rad must be > 0")
+
+
+class Readings(NamedTuple):
+    """What Meta's hardware reads at one tick: the inputs of its own logic and of its controller.
+
+    Angles in rad, rates in rad/s; "absolute" is against the vertical, positive
+    when the top of a link is ahead of its bottom (every hinge turns about +y,
+    x forward, z up). Joint angles are the encoders' relative angles:
+
+    :param foot_switch_l: the left foot's switch (heel or toe on the floor).
+    :param foot_switch_r: the right foot's switch.
+    :param body_rad: absolute angle of the upper body (an inclinometer or an
+        integrated gyro); positive leaning forward.
+    :param hip_l_rad: left hip encoder, thigh relative to the upper body; positive
+        when the thigh points behind the body's axis (left thigh absolute =
+        ``body_rad + hip_l_rad``).
+    :param hip_r_rad: right hip encoder.
+    :param knee_l_rad: left knee encoder, shank relative to thigh; 0 straight,
+        positive flexed (shank absolute = thigh absolute + knee).
+    :param knee_r_rad: right knee encoder.
+    :param body_rate_rps: the upper body's angular rate (the gyro), rad/s.
+    :param hip_rate_l_rps: rate of the left hip encoder.
+    :param hip_rate_r_rps: rate of the right hip encoder.
+    :param knee_rate_l_rps: rate of the left knee encoder.
+    :param knee_rate_r_rps: rate of the right knee encoder.
+    :param fallen: a fall detector (head, hip or knee bumper) touches the floor.
+    :param hip_x_m: forward position of the hip from an external sensor (m), or
+        ``None`` when the robot has none; only the trainer's "hip moves
+        backward" penalty uses it (see ``docs/runtime.md``).
+    """
+
+    foot_switch_l: bool
+    foot_switch_r: bool
+    body_rad: float
+    hip_l_rad: float
+    hip_r_rad: float
+    knee_l_rad: float
+    knee_r_rad: float
+    body_rate_rps: float
+    hip_rate_l_rps: float
+    hip_rate_r_rps: float
+    knee_rate_l_rps: float
+    knee_rate_r_rps: float
+    fallen: bool = False
+    hip_x_m: float | None = None
+
+
+def steps_per_control(control_dt_s: float, physics_dt_s: float) -> int:
+    """Whole number of physics (hardware) ticks in one control step; ``ValueError`` otherwise."""
+    if not (control_dt_s > 0 and math.isfinite(control_dt_s)):
+        raise ValueError(f"control step must be a positive time, got {control_dt_s} s")
+    ratio = control_dt_s / physics_dt_s
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > 1e-6 * max(1.0, ratio):
+        raise ValueError(
+            f"the physics step ({physics_dt_s * 1e3:g} ms) does not divide the control "
+            f"step ({control_dt_s * 1e3:.6g} ms = {1 / control_dt_s:g} Hz); control rates that "
+            f"fit are "
+            f"{_nearby_rates(physics_dt_s, control_dt_s)}"
+        )
+    return n
+
+
+def _nearby_rates(physics_dt_s: float, control_dt_s: float) -> str:
+    good = [hz for hz in range(10, 201) if abs(round(1 / (hz * physics_dt_s)) * hz * physics_dt_s - 1) < 1e-9]
+    near = sorted(good, key=lambda hz: abs(hz - 1 / control_dt_s))[:3]
+    if not near:  # e.g. a 3 ms step: no whole rate between 10 and 200 Hz fits it
+        steps = [dt for dt in (0.0005, 0.001, 0.002, 0.004, 0.005) if dt <= control_dt_s]
+        fits = [dt for dt in steps if abs(round(control_dt_s / dt) * dt - control_dt_s) < 1e-9]
+        return (
+            f"none between 10 and 200 Hz with a {physics_dt_s * 1e3:g} ms physics step; physics steps that "
+            f"divide the control step: {', '.join(f'{dt * 1e3:g} ms' for dt in fits) or 'none'}"
+        )
+    return ", ".join(f"{hz} Hz" for hz in sorted(near)) + " (or a physics step that divides the control step)"
+
+
+def logic_config(cfg: np.ndarray, gait: GaitLogic, physics_dt_s: float, params: RobotParams = META) -> None:
+    """Write the logic's settings into ``cfg[:LC_SIZE]`` (the ``LC_*`` slots).
+
+    :param cfg: a float64 array of at least :data:`LC_SIZE` entries.
+    :param gait: the thresholds.
+    :param physics_dt_s: the hardware tick (s).
+    :param params: the robot, for the leg lengths of the step length.
+    """
+    cfg[LC_DT] = physics_dt_s
+    cfg[LC_KNEE_STRAIGHT] = gait.knee_straight_rad
+    cfg[LC_KNEE_FLEXED] = gait.knee_flexed_rad
+    cfg[LC_MIN_STEP] = gait.min_step_length_m
+    cfg[LC_MAX_HIP_ANGLE] = gait.max_hip_angle_rad
+    cfg[LC_UNLATCH_DELAY] = gait.knee_release_delay_s
+    cfg[LC_MIN_INTERVAL] = gait.min_step_interval_s
+    cfg[LC_THIGH_M] = params.upper_leg.length_m
+    cfg[LC_SHANK_M] = params.lower_leg.length_m
+
+
+def reset_logic(ks: np.ndarray, stance: int) -> None:
+    """Start an episode with leg ``stance`` (0 left, 1 right) standing, both knees latched.
+
+    The stance foot's switch is taken as closed and the swing foot's as open,
+    whatever they read, so the first heel strike is the swing foot's landing.
+    """
+    ks[:KS_LOGIC_SIZE] = 0.0
+    ks[KS_STANCE] = stance
+    ks[KS_SWITCH_L if stance == 0 else KS_SWITCH_R] = 1.0
+    ks[KS_UNLATCH_TIMER] = -1.0
+    ks[KS_SINCE_TOUCHDOWN] = 1.0
+
+
+def stance_swing_state(
+    body,
+    hip_l,
+    hip_r,
+    knee_l,
+    knee_r,
+    body_rate,
+    hip_rate_l,
+    hip_rate_r,
+    knee_rate_l,
+    knee_rate_r,
+    stance,
+    obs,
+):
+    """Write the learner's 6-D state into ``obs``: absolute angles (rad) and rates (rad/s).
+
+    ``[stance thigh angle, its rate, swing thigh angle, its rate, swing shank
+    angle, its rate]``, from the body's absolute angle and rate and the hip and
+    knee encoders; ``stance`` is 0 when the left leg stands, 1 when the right.
+    """
+    if stance == 0:
+        st_hip, st_rate, sw_hip, sw_rate, sw_knee, sw_knee_rate = (
+            hip_l,
+            hip_rate_l,
+            hip_r,
+            hip_rate_r,
+            knee_r,
+            knee_rate_r,
+        )
+    else:
+        st_hip, st_rate, sw_hip, sw_rate, sw_knee, sw_knee_rate = (
+            hip_r,
+            hip_rate_r,
+            hip_l,
+            hip_rate_l,
+            knee_l,
+            knee_rate_l,
+        )
+    obs[0] = body + st_hip
+    obs[1] = body_rate + st_rate
+    obs[2] = body + sw_hip
+    obs[3] = body_rate + sw_rate
+    obs[4] = obs[2] + sw_knee
+    obs[5] = obs[3] + sw_knee_rate
+
+
+def step_length(body, hip_l, hip_r, knee_l, knee_r, swing, thigh_m, shank_m):
+    """Forward distance of the swing leg's ankle ahead of the stance leg's (m), from the joint angles.
+
+    Each ankle sits ``thigh_m sin(thigh) + shank_m sin(shank)`` behind the hip
+    (absolute angles); ``swing`` is the swing leg (0 left, 1 right).
+    """
+    thigh_l = body + hip_l
+    thigh_r = body + hip_r
+    behind_l = thigh_m * math.sin(thigh_l) + shank_m * math.sin(thigh_l + knee_l)
+    behind_r = thigh_m * math.sin(thigh_r) + shank_m * math.sin(thigh_r + knee_r)
+    if swing == 1:
+        return behind_l - behind_r
+    return behind_r - behind_l
+
+
+def logic_tick(
+    ks,
+    cfg,
+    out,
+    latches,
+    latch_l,
+    latch_r,
+    torque,
+    fallen,
+    on_l,
+    on_r,
+    hip_l,
+    hip_r,
+    knee_l,
+    knee_r,
+    hip_rate_l,
+    hip_rate_r,
+    prev_body,
+    prev_hip_l,
+    prev_hip_r,
+    prev_knee_l,
+    prev_knee_r,
+):
+    """One hardware tick of the robot's logic; returns 1 if a fall detector fired, else 0.
+
+    :param ks: the logic state (``KS_*``), updated.
+    :param cfg: the settings (``LC_*``).
+    :param out: the control step's measures (``OUT_*``), accumulated.
+    :param latches: knee-latch commands (1 engaged, 0 released), written at
+        ``latches[latch_l]`` and ``latches[latch_r]``.
+    :param torque: the motor torque held during the tick (N m; on ``left thigh -
+        right thigh``).
+    :param fallen: a fall detector reads contact: the work of the tick is
+        counted, nothing else is done.
+    :param on_l: left foot switch, 1.0 closed, 0.0 open (``on_r`` the right).
+    :param hip_l: hip encoder angles (rad), ``knee_l``/``knee_r`` knee encoders,
+        ``hip_rate_l``/``hip_rate_r`` hip encoder rates (rad/s), all of this tick.
+    :param prev_body: the body angle and joint angles of the previous tick
+        (``prev_*``, rad): the step length of a heel strike is measured at the
+        instant the foot switch reading describes (in the simulation the switch
+        reports the contact at the start of the physics step).
+    """
+    dt = cfg[LC_DT]
+    ks[KS_SINCE_TOUCHDOWN] += dt
+    power = torque * (hip_rate_l - hip_rate_r)
+    dw = abs(power) * dt
+    out[OUT_WORK] += dw
+    ks[KS_WORK] += dw
+    if power > 0.0:
+        ks[KS_POSITIVE_WORK] += power * dt
+    if fallen:
+        return 1
+    stance = int(ks[KS_STANCE])
+    swing = 1 - stance
+    swing_on = on_r if swing == 1 else on_l
+    swing_was_on = ks[KS_SWITCH_R] if swing == 1 else ks[KS_SWITCH_L]
+    if swing_on > 0.0 and swing_was_on == 0.0 and ks[KS_SINCE_TOUCHDOWN] >= cfg[LC_MIN_INTERVAL]:
+        # A heel strike: the swing knee is straight and the foot lands ahead.
+        swing_knee = knee_r if swing == 1 else knee_l
+        if swing_knee <= cfg[LC_KNEE_STRAIGHT]:
+            step = step_length(
+                prev_body,
+                prev_hip_l,
+                prev_hip_r,
+                prev_knee_l,
+                prev_knee_r,
+                swing,
+                cfg[LC_THIGH_M],
+                cfg[LC_SHANK_M],
+            )
+            if step >= cfg[LC_MIN_STEP]:
+                ks[KS_STANCE] = swing
+                latches[latch_r if swing == 1 else latch_l] = 1
+                ks[KS_UNLATCH_TIMER] = 0.0
+                ks[KS_FLEXED] = 0.0
+                ks[KS_SINCE_TOUCHDOWN] = 0.0
+                ks[KS_TOUCHDOWNS] += 1.0
+                out[OUT_TOUCHDOWNS] += 1.0
+                if abs(hip_l - hip_r) <= cfg[LC_MAX_HIP_ANGLE]:
+                    ks[KS_FOOTSTEPS] += 1.0
+                    out[OUT_FOOTSTEPS] += 1.0
+                    out[OUT_STEP_LENGTH] += step
+                else:
+                    out[OUT_STRETCHED] += 1.0
+                stance = swing
+                swing = 1 - stance
+    ks[KS_SWITCH_L] = on_l
+    ks[KS_SWITCH_R] = on_r
+    # Knee latch of the swing leg: release shortly after heel strike, re-latch
+    # once the knee has flexed and swung back to straight.
+    latch = latch_r if swing == 1 else latch_l
+    if ks[KS_UNLATCH_TIMER] >= 0.0:
+        if ks[KS_UNLATCH_TIMER] >= cfg[LC_UNLATCH_DELAY]:
+            latches[latch] = 0
+            ks[KS_UNLATCH_TIMER] = -1.0
+        else:
+            ks[KS_UNLATCH_TIMER] += dt
+    elif latches[latch] == 0:
+        knee = knee_r if swing == 1 else knee_l
+        if knee > cfg[LC_KNEE_FLEXED]:
+            ks[KS_FLEXED] = 1.0
+        elif ks[KS_FLEXED] > 0.0 and knee <= cfg[LC_KNEE_STRAIGHT]:
+            latches[latch] = 1
+    return 0
+
+
+__all__ = [
+    "DEFAULT_CONTROL_HZ",
+    "GaitLogic",
+    "Readings",
+    "logic_config",
+    "logic_tick",
+    "reset_logic",
+    "stance_swing_state",
+    "step_length",
+    "steps_per_control",
+]
