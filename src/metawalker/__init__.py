@@ -9,8 +9,13 @@ __version__ = "0.1.0"
 
 
 def _register() -> None:
-    from metawalker.envs import register_envs
-
+    """Register the Gymnasium environments; without Gymnasium (e.g. on the robot) there are none."""
+    try:
+        from metawalker.envs import register_envs
+    except ModuleNotFoundError as exc:
+        if exc.name != "gymnasium":
+            raise
+        return
     register_envs()
 
 

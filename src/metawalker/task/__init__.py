@@ -7,13 +7,47 @@ optimization problems (:mod:`metawalker.task.rewards`), what ends an episode
 one episode loop (:class:`Episode`, :func:`run_episode`) that the PD
 evaluation, the learner's learning and test runs, the Gymnasium environment and
 the deep RL test episodes all use.
+
+The names below are imported on first use, so that the settings, outcomes and
+reward schemes (which need no simulator) import without MuJoCo: the on-board
+runtime uses them on the robot.
 """
 
-from metawalker.task.episode import Controller, Episode, EpisodeSummary, run_episode
-from metawalker.task.rewards import PROBLEMS, RewardScheme, reward_scheme
-from metawalker.task.spec import EpisodeSpec, Outcome, TaskSpec, require_terrain, setting_docs
+from __future__ import annotations
 
-__all__ = [
+import importlib
+from typing import Any
+
+_HOME = {
+    "Controller": "episode",
+    "Episode": "episode",
+    "EpisodeSummary": "episode",
+    "run_episode": "episode",
+    "PROBLEMS": "rewards",
+    "RewardScheme": "rewards",
+    "reward_scheme": "rewards",
+    "EpisodeSpec": "spec",
+    "Outcome": "spec",
+    "TaskSpec": "spec",
+    "require_terrain": "spec",
+    "setting_docs": "spec",
+}
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOME.get(name)
+    if home is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_HOME])
+
+
+__all__ = [  # imported on first use (__getattr__)
     "PROBLEMS",
     "Controller",
     "Episode",

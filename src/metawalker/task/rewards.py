@@ -24,9 +24,33 @@ behind where it started.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, Protocol
 
-from metawalker.sim.walker import StepResult
+
+class StepMeasures(Protocol):
+    """What a reward is paid for in one control step (a :class:`metawalker.sim.StepResult`,
+    or the on-board runtime's own measures)."""
+
+    @property
+    def footsteps(self) -> int:
+        """Counted footsteps."""
+        ...
+
+    @property
+    def step_length_m(self) -> float:
+        """Summed length of those footsteps (m)."""
+        ...
+
+    @property
+    def work_j(self) -> float:
+        """Motor work (J)."""
+        ...
+
+    @property
+    def hip_dx_m(self) -> float:
+        """Forward displacement of the hip (m)."""
+        ...
+
 
 WALK_FOOTSTEP_REWARD = 10.0
 """Reward per footstep of the walk problem. *[choice]*: the paper gives none; see
@@ -61,7 +85,7 @@ class RewardScheme:
     per_second: float = 0.0
     backward_per_second: float = BACKWARD_PENALTY_PER_S
 
-    def parts(self, step: StepResult, dt_s: float) -> dict[str, float]:
+    def parts(self, step: StepMeasures, dt_s: float) -> dict[str, float]:
         """The reward of one control step split into its parts (for logging)."""
         return {
             "footstep": self.per_footstep * step.footsteps + self.per_meter * step.step_length_m,
@@ -70,7 +94,7 @@ class RewardScheme:
             "backward": self.backward_per_second * dt_s if step.hip_dx_m < 0.0 else 0.0,
         }
 
-    def reward(self, step: StepResult, dt_s: float) -> float:
+    def reward(self, step: StepMeasures, dt_s: float) -> float:
         """The reward of one control step (the sum of :meth:`parts`)."""
         r = (
             self.per_footstep * step.footsteps
