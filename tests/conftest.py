@@ -89,3 +89,17 @@ def log_pd_walk(seconds: float) -> PhysicsLog:
 def pd_log_60s() -> PhysicsLog:
     """A 60 s PD walk on the flat floor, logged at physics rate."""
     return log_pd_walk(60.0)
+
+
+FAST_WALKING_SEED = 31
+"""A walk-problem seed whose greedy policy walks 16 footsteps after 1 simulated minute of learning."""
+
+
+@pytest.fixture(scope="session")
+def learned_policy_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A policy file that walks: the walk problem, seed 31, one simulated minute of learning."""
+    from metawalker.runs import RunConfig, learn
+
+    out = tmp_path_factory.mktemp("learned")
+    learn(RunConfig(problem="walk", seed=FAST_WALKING_SEED, minutes=1.0), out_dir=out)
+    return out / "policy.npz"

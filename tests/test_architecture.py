@@ -1,6 +1,6 @@
 """The rooms of the package and the one direction of their imports.
 
-The flow is robot -> sim -> task -> control / learning -> io -> runs -> envs ->
+The flow is robot -> sim -> task -> control / learning -> io -> runs / runtime -> envs ->
 experiments -> report -> pipeline / analysis -> benchmarks -> cli: a module
 may import from its own room and from rooms before it, never after. Private
 names (``_x``) are not imported across modules. Each module also imports
@@ -25,7 +25,7 @@ ROOMS = [
     ("task",),
     ("control", "learning"),
     ("io",),
-    ("runs",),
+    ("runs", "runtime"),
     ("envs",),
     ("experiments",),
     ("report",),

@@ -269,16 +269,24 @@ def stance_swing_state(
     obs[5] = obs[3] + sw_knee_rate
 
 
+def ankle_behind_hip(body, hip, knee, thigh_m, shank_m):
+    """How far a leg's ankle is behind the hip (m): ``thigh_m sin(thigh) + shank_m sin(shank)``.
+
+    ``body`` is the body's absolute angle, ``hip`` and ``knee`` the leg's joint
+    angles (rad); the thigh's absolute angle is ``body + hip``, the shank's
+    ``body + hip + knee``.
+    """
+    thigh = body + hip
+    return thigh_m * math.sin(thigh) + shank_m * math.sin(thigh + knee)
+
+
 def step_length(body, hip_l, hip_r, knee_l, knee_r, swing, thigh_m, shank_m):
     """Forward distance of the swing leg's ankle ahead of the stance leg's (m), from the joint angles.
 
-    Each ankle sits ``thigh_m sin(thigh) + shank_m sin(shank)`` behind the hip
-    (absolute angles); ``swing`` is the swing leg (0 left, 1 right).
+    ``swing`` is the swing leg (0 left, 1 right); see :func:`ankle_behind_hip`.
     """
-    thigh_l = body + hip_l
-    thigh_r = body + hip_r
-    behind_l = thigh_m * math.sin(thigh_l) + shank_m * math.sin(thigh_l + knee_l)
-    behind_r = thigh_m * math.sin(thigh_r) + shank_m * math.sin(thigh_r + knee_r)
+    behind_l = ankle_behind_hip(body, hip_l, knee_l, thigh_m, shank_m)
+    behind_r = ankle_behind_hip(body, hip_r, knee_r, thigh_m, shank_m)
     if swing == 1:
         return behind_l - behind_r
     return behind_r - behind_l
@@ -394,6 +402,7 @@ __all__ = [
     "DEFAULT_CONTROL_HZ",
     "GaitLogic",
     "Readings",
+    "ankle_behind_hip",
     "logic_config",
     "logic_tick",
     "reset_logic",

@@ -142,7 +142,7 @@ if numba is not None:
     # here where the loop calls it (and the cache dropped when its source changed).
     from numba.extending import register_jitable
 
-    for _shared in (logic.logic_tick, logic.step_length, logic.stance_swing_state):
+    for _shared in (logic.logic_tick, logic.step_length, logic.ankle_behind_hip, logic.stance_swing_state):
         register_jitable(_shared)
     drop_stale_cache(__file__, [logic.__file__])
 
