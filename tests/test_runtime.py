@@ -285,7 +285,7 @@ def test_the_runtime_runs_where_only_numpy_is_installed(
 
 def test_importing_the_runtime_imports_neither_mujoco_nor_numba() -> None:
     code = (
-        "import sys, metawalker.runtime\n"
+        "import sys, metawalker.runtime, metawalker.runtime.cexport\n"
         "print(sorted(m for m in sys.modules if m.split('.')[0] in ('mujoco', 'numba', 'llvmlite')))"
     )
     done = subprocess.run(

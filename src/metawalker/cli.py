@@ -694,6 +694,47 @@ def cmd_model(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- export
+def cmd_export(args: argparse.Namespace) -> int:
+    from metawalker.io.policyfile import PolicyFileError, load_policy
+    from metawalker.runtime.cexport import BUILD, export_c
+
+    try:
+        policy = load_policy(args.policy)
+    except PolicyFileError as exc:
+        raise UsageError(f"metawalker export: {exc}") from None
+    out = Path(args.c_dir)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"metawalker export: --c {out} is a file, not a folder")
+    try:
+        written = export_c(policy, out, weights=args.weights)
+    except ValueError as exc:
+        raise UsageError(f"metawalker export: {exc}") from None
+    result = {
+        "policy": str(args.policy),
+        "out": str(out),
+        "files": [p.name for p in written.files],
+        "weights": written.weights,
+        "weight_bytes": written.weight_bytes,
+        "data_bytes": written.data_bytes,
+        "build": BUILD,
+    }
+
+    def human(r: dict[str, Any]) -> str:
+        return "\n".join(
+            [
+                f"wrote a C99 controller for {r['policy']} to {r['out']}/: {', '.join(r['files'])}",
+                f"  weights            {r['weights']}, {r['weight_bytes'] / 2**20:.2f} MiB "
+                f"(all constant data {r['data_bytes'] / 2**20:.2f} MiB)",
+                f"  build and test     cd {r['out']} && {r['build']} -o metawalker_test",
+                "                     ./metawalker_test states FILE  (see metawalker_test.c)",
+            ]
+        )
+
+    _emit(result, args.json, human)
+    return 0
+
+
 # --------------------------------------------------------------------------- bench
 def cmd_bench(args: argparse.Namespace) -> int:
     from metawalker import benchmarks
@@ -719,6 +760,7 @@ def _hz(args: argparse.Namespace) -> dict[str, float]:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``metawalker`` command."""
     from metawalker.runs import MAX_MINUTES
+    from metawalker.runtime.cexport import DEFAULT_WEIGHTS, WEIGHT_TYPES
     from metawalker.task.spec import MAX_EPISODE_S, MIN_CONTROL_HZ
 
     p = _Parser(prog="metawalker", description="Learning to control the Meta passive dynamic walker.")
@@ -840,6 +882,18 @@ def build_parser() -> argparse.ArgumentParser:
     _spec_options(g, ANALYZE_SETTINGS, "the policy's, else ")
     g.add_argument("--json", action="store_true", help="print one JSON object")
     g.set_defaults(func=cmd_analyze)
+
+    ex = sub.add_parser("export", help="write a policy for the robot: a dependency-free C99 controller")
+    ex.add_argument("policy", metavar="POLICY", help="a policy file (.npz), e.g. runs/walk-seed0/policy.npz")
+    ex.add_argument("--c", dest="c_dir", metavar="DIR", required=True, help="write the C99 controller here")
+    ex.add_argument(
+        "--weights",
+        choices=list(WEIGHT_TYPES),
+        default=DEFAULT_WEIGHTS,
+        help=f"precision of the stored weights (default {DEFAULT_WEIGHTS}; see docs/runtime.md)",
+    )
+    ex.add_argument("--json", action="store_true", help="print one JSON object")
+    ex.set_defaults(func=cmd_export)
 
     b = sub.add_parser("bench", help="throughput benchmarks, one core")
     b.add_argument(

@@ -1,0 +1,248 @@
+"""A policy as dependency-free C99: the greedy controller for the robot's own microcontroller.
+
+:func:`export_c` writes five files into a folder:
+
+================================  ==============================================
+``metawalker_controller.h``       the API: readings, commands, the controller
+``metawalker_controller.c``       the robot's logic (heel strikes, footsteps,
+                                  knee latches, motor work), mirroring, tile
+                                  hashing and the greedy action: a line-for-line
+                                  port of the Python the simulator runs
+``metawalker_policy.h``           the policy's sizes and settings (generated)
+``metawalker_policy.c``           the policy's numbers: tile coder, actions,
+                                  weights (generated)
+``metawalker_test.c``             a test program: states or readings from a
+                                  file, actions or commands printed; timing
+================================  ==============================================
+
+Every double (ranges, widths, displacements, torques, thresholds) is written as
+a C99 hexadecimal literal, exactly. The weights are stored as IEEE half
+(``float16``, the default), single (``float32``) or double (``float64``)
+precision bit patterns; the controller widens each to a double exactly and sums
+in Python's order, so it chooses what Python chooses with the same rounded
+weights, bit for bit (``tests/test_cexport.py``). Rounding the weights is the
+only difference from the float64 policy; ``docs/runtime.md`` measures how many
+greedy actions it changes.
+
+Build (any C99 compiler; floating-point contraction off, never ``-ffast-math``)::
+
+    cc -std=c99 -O2 -ffp-contract=off metawalker_controller.c metawalker_policy.c metawalker_test.c -lm
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from metawalker.io.files import write_text_atomic
+from metawalker.io.policyfile import Policy
+from metawalker.learning.tilecoding import STATE_NAMES
+from metawalker.robot.logic import GaitLogic, steps_per_control
+from metawalker.robot.params import META, RobotParams
+
+WEIGHT_TYPES = {
+    "float16": (np.float16, np.uint16),
+    "float32": (np.float32, np.uint32),
+    "float64": (np.float64, np.uint64),
+}
+"""The weight precisions the export writes, with the NumPy types of their values and bit patterns."""
+
+DEFAULT_WEIGHTS = "float16"
+"""The default precision *[choice]*: see ``docs/runtime.md`` for the measured agreement."""
+
+STATIC_FILES = ("metawalker_controller.h", "metawalker_controller.c", "metawalker_test.c")
+"""The controller's code, the same for every policy (``metawalker/runtime/c``)."""
+
+BUILD = "cc -std=c99 -O2 -ffp-contract=off metawalker_controller.c metawalker_policy.c metawalker_test.c -lm"
+"""A build line for the test program, in the export folder."""
+
+
+@dataclass(frozen=True)
+class CExport:
+    """What :func:`export_c` wrote.
+
+    :param files: the files, in the export folder.
+    :param weights: the weight precision.
+    :param weight_bytes: the size of the weight table (bytes).
+    :param data_bytes: the size of all the policy's constant data (bytes).
+    """
+
+    files: tuple[Path, ...]
+    weights: str
+    weight_bytes: int
+    data_bytes: int
+
+
+def rounded_weights(weights: np.ndarray, precision: str) -> np.ndarray:
+    """The weights as the C controller sees them: rounded to ``precision``, widened back to float64."""
+    value_type, _ = _weight_type(precision)
+    with np.errstate(over="ignore"):  # checked below
+        rounded = np.asarray(weights, dtype=np.float64).astype(value_type)
+    if not np.all(np.isfinite(rounded)):
+        raise ValueError(f"weights beyond the range of {precision} (largest |w| {np.abs(weights).max():.3g})")
+    return rounded.astype(np.float64)
+
+
+def _weight_type(precision: str) -> tuple[type, type]:
+    try:
+        return WEIGHT_TYPES[precision]
+    except KeyError:
+        raise ValueError(f"weights must be one of {', '.join(WEIGHT_TYPES)}, got {precision!r}") from None
+
+
+def _hex(x: float) -> str:
+    """A C99 hexadecimal floating literal of ``x``, exactly."""
+    if not math.isfinite(x):
+        raise ValueError(f"not a finite number: {x}")
+    return f"({float(x).hex()})" if x < 0 else float(x).hex()
+
+
+def _rows(values: list[str], per_line: int, indent: str = "    ") -> str:
+    return ",\n".join(indent + ", ".join(values[i : i + per_line]) for i in range(0, len(values), per_line))
+
+
+def _header(policy: Policy, precision: str, gait: GaitLogic, robot: RobotParams) -> str:
+    config = policy.config
+    coder = policy.coder
+    control_dt = 1.0 / float(config["control_hz"])
+    physics_dt = float(config["physics_dt_s"])
+    ticks = steps_per_control(control_dt, physics_dt)
+    c_type = {"float16": "uint16_t", "float32": "uint32_t", "float64": "uint64_t"}[precision]
+    bits = {"float16": 16, "float32": 32, "float64": 64}[precision]
+    settings = [
+        ("MW_CONTROL_HZ", _hex(float(config["control_hz"])), "control rate (Hz)"),
+        ("MW_PHYSICS_DT_S", _hex(physics_dt), "hardware tick: the physics step learned with (s)"),
+        ("MW_TICKS_PER_CONTROL", str(ticks), "hardware ticks per control step"),
+        ("MW_TORQUE_LIMIT_NM", _hex(float(config.get("torque_limit_nm", 8.0))), "motor torque limit (N m)"),
+        ("MW_KNEE_STRAIGHT_RAD", _hex(gait.knee_straight_rad), "a knee below this is straight (rad)"),
+        ("MW_KNEE_FLEXED_RAD", _hex(gait.knee_flexed_rad), "flexion that arms the re-latch (rad)"),
+        ("MW_MIN_STEP_LENGTH_M", _hex(gait.min_step_length_m), "shortest heel strike (m)"),
+        ("MW_MAX_HIP_ANGLE_RAD", _hex(gait.max_hip_angle_rad), "a wider heel strike is no footstep (rad)"),
+        (
+            "MW_KNEE_RELEASE_DELAY_S",
+            _hex(gait.knee_release_delay_s),
+            "swing knee release after heel strike (s)",
+        ),
+        ("MW_MIN_STEP_INTERVAL_S", _hex(gait.min_step_interval_s), "shortest time between heel strikes (s)"),
+        ("MW_THIGH_M", _hex(robot.upper_leg.length_m), "hip to knee (m)"),
+        ("MW_SHANK_M", _hex(robot.lower_leg.length_m), "knee to ankle (m)"),
+    ]
+    defines = "\n".join(f"#define {name} {value} /* {doc} */" for name, value, doc in settings)
+    state = ", ".join(STATE_NAMES)
+    return f"""/*
+ * metawalker policy: sizes and settings (generated by `metawalker export`; do not edit).
+ *
+ * Problem {config.get("problem", "?")!s}, seed {config.get("seed", "?")!s}, \
+{float(policy.metadata.get("learning_time_s", 0.0)) / 60:.2f} simulated minutes of learning,
+ * policy checksum {policy.metadata.get("checksum", "")[:16]}.
+ * State order: {state} (rad, rad/s).
+ */
+#ifndef METAWALKER_POLICY_H
+#define METAWALKER_POLICY_H
+
+#include <stdint.h>
+
+#define MW_N_STATE 6
+#define MW_N_TILINGS {coder.n_tilings}
+#define MW_N_ACTIONS {len(coder.actions)}
+#define MW_TABLE_SIZE UINT32_C({coder.config.table_size})
+#define MW_WEIGHT_BITS {bits} /* 16: IEEE half, 32: single, 64: double precision bit patterns */
+
+{defines}
+
+typedef {c_type} mw_weight_t;
+
+extern const double mw_lows[MW_N_STATE];
+extern const double mw_inv_widths[MW_N_STATE];
+extern const double mw_offsets[MW_N_TILINGS][MW_N_STATE];
+extern const int64_t mw_tiles[MW_N_STATE];
+extern const int32_t mw_action_coords[MW_N_TILINGS][MW_N_ACTIONS];
+extern const double mw_actions[MW_N_ACTIONS];
+extern const mw_weight_t mw_weights[MW_TABLE_SIZE];
+
+#endif /* METAWALKER_POLICY_H */
+"""
+
+
+def _data(policy: Policy, precision: str) -> tuple[str, int, int]:
+    coder = policy.coder
+    n_state = len(STATE_NAMES)
+    _, bits_type = _weight_type(precision)
+    value_type, _ = WEIGHT_TYPES[precision]
+    rounded_weights(policy.weights, precision)  # refuses weights beyond the precision's range
+    with np.errstate(over="ignore"):  # rounded_weights refused any overflow
+        patterns = np.asarray(policy.weights, dtype=np.float64).astype(value_type).view(bits_type)
+    digits = {"float16": "{:d}u", "float32": "0x{:08x}u", "float64": "UINT64_C(0x{:016x})"}[precision]
+    weight_text = _rows([digits.format(int(b)) for b in patterns], 16 if precision == "float16" else 8)
+    offsets = coder.offsets[:, :n_state]
+    coords = coder.action_coords
+    if coords.min() < -(2**31) or coords.max() >= 2**31:
+        raise ValueError("action tile coordinates beyond 32 bits")
+    offset_rows = ",\n".join("    {" + ", ".join(_hex(v) for v in row) + "}" for row in offsets)
+    coord_rows = ",\n".join("    {" + ", ".join(str(int(v)) for v in row) + "}" for row in coords)
+    text = f"""/*
+ * metawalker policy: the tile coder, the actions and the weights (generated by `metawalker
+ * export`; do not edit). Doubles are exact hexadecimal literals; the weights are
+ * {precision} bit patterns.
+ */
+#include "metawalker_policy.h"
+
+const double mw_lows[MW_N_STATE] = {{{", ".join(_hex(v) for v in coder.lows[:n_state])}}};
+const double mw_inv_widths[MW_N_STATE] = {{{", ".join(_hex(v) for v in coder.inv_widths[:n_state])}}};
+const double mw_offsets[MW_N_TILINGS][MW_N_STATE] = {{
+{offset_rows}
+}};
+const int64_t mw_tiles[MW_N_STATE] = {{{", ".join(str(int(v)) for v in coder.tiles[:n_state])}}};
+const int32_t mw_action_coords[MW_N_TILINGS][MW_N_ACTIONS] = {{
+{coord_rows}
+}};
+const double mw_actions[MW_N_ACTIONS] = {{
+{_rows([_hex(v) for v in coder.actions], 4)}
+}};
+const mw_weight_t mw_weights[MW_TABLE_SIZE] = {{
+{weight_text}
+}};
+"""
+    weight_bytes = patterns.nbytes
+    data_bytes = (
+        weight_bytes + 8 * (2 * n_state + offsets.size + n_state + len(coder.actions)) + 4 * coords.size
+    )
+    return text, weight_bytes, data_bytes
+
+
+def export_c(
+    policy: Policy,
+    out_dir: str | Path,
+    *,
+    weights: str = DEFAULT_WEIGHTS,
+    gait: GaitLogic | None = None,
+    robot: RobotParams = META,
+) -> CExport:
+    """Write ``policy`` as a C99 controller into ``out_dir`` (created if needed; files replaced atomically).
+
+    :param policy: a loaded policy file.
+    :param out_dir: the folder.
+    :param weights: the weights' precision: ``float16``, ``float32`` or ``float64``.
+    :param gait: the robot logic's thresholds (the simulator's defaults).
+    :param robot: the robot, for its leg lengths.
+    """
+    _weight_type(weights)
+    gait = gait if gait is not None else GaitLogic()
+    gait.validate()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    source = resources.files("metawalker.runtime") / "c"
+    files = []
+    for name in STATIC_FILES:
+        files.append(write_text_atomic(out / name, (source / name).read_text()))
+    files.append(write_text_atomic(out / "metawalker_policy.h", _header(policy, weights, gait, robot)))
+    text, weight_bytes, data_bytes = _data(policy, weights)
+    files.append(write_text_atomic(out / "metawalker_policy.c", text))
+    return CExport(tuple(files), weights, weight_bytes, data_bytes)
+
+
+__all__ = ["BUILD", "DEFAULT_WEIGHTS", "WEIGHT_TYPES", "CExport", "export_c", "rounded_weights"]
