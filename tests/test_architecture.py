@@ -1,6 +1,6 @@
 """The rooms of the package and the one direction of their imports.
 
-The flow is robot -> sim -> task -> control / learning -> io -> runs -> envs ->
+The flow is robot -> sim -> task -> control / learning -> io -> runs / runtime -> envs ->
 experiments -> report -> pipeline / analysis -> benchmarks -> cli: a module
 may import from its own room and from rooms before it, never after. Private
 names (``_x``) are not imported across modules. Each module also imports
@@ -19,13 +19,13 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "metawalker"
 
 ROOMS = [
-    ("configtools",),
+    ("configtools", "jitcache"),
     ("robot",),
     ("sim",),
     ("task",),
     ("control", "learning"),
     ("io",),
-    ("runs",),
+    ("runs", "runtime"),
     ("envs",),
     ("experiments",),
     ("report",),

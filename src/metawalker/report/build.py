@@ -36,10 +36,10 @@ SECTION_TITLES = {
 """Sub-headings of the sections that follow another one in an experiment's part of the report."""
 
 
-
 def _config_path(exp: dict[str, Any]) -> str:
     """Where an experiment's file was (results folders written before paths were kept: configs/)."""
     return exp.get("path") or f"configs/{exp['file']}"
+
 
 def _f(x: Any, fmt: str = ".3f") -> str:
     if x is None:
