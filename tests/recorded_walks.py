@@ -82,7 +82,9 @@ def record(episode: Episode, controller: Controller, initial: InitialCondition =
             return
         walk.footsteps.append(ep.walker.footsteps)
         walk.work.append(ep.walker.motor_work_j)
-        walk.rewards.append(ep.scheme.reward(ep.last, walker.control_dt_s) if ep.scheme else 0.0)
+        walk.rewards.append(
+            ep.scheme.reward(ep.last, walker.control_dt_s, ep.last_work_j) if ep.scheme else 0.0
+        )
 
     walker.step = step  # the episode's step_symmetric calls it: every physics step is seen
     try:

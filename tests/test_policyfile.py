@@ -262,3 +262,13 @@ def test_save_is_atomic(policy_path: Path, tmp_path: Path, monkeypatch: pytest.M
     assert [p.name for p in tmp_path.iterdir()] == ["p.npz"]
     assert target.read_bytes() == policy_path.read_bytes()
     load_policy(target)
+
+
+def test_a_file_from_before_work_measure_reads_as_learned_charging_all_motor_work() -> None:
+    from metawalker.runs import RunConfig
+
+    old = load_policy(V1_FIXTURE)
+    assert "work_measure" not in old.metadata["config"]
+    assert old.config["work_measure"] == "motor"
+    assert RunConfig.from_dict(old.config).scheme().work_measure == "motor"
+    assert RunConfig().work_measure == "positive"

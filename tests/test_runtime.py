@@ -165,9 +165,12 @@ def test_learning_on_board_updates_the_weights_as_the_simulators_learner_does(
     assert {w.outcome for w in walks} <= {Outcome.FOOTSTEPS, Outcome.FELL, Outcome.BLEW_UP}
 
 
-def test_learning_from_fresh_weights_with_falls_and_timeouts(tmp_path: Path) -> None:
+@pytest.mark.parametrize("work_measure", ["motor", "positive"])
+def test_learning_from_fresh_weights_with_falls_and_timeouts(tmp_path: Path, work_measure: str) -> None:
     """A fresh cost-of-transport learner (per-metre and per-joule rewards) whose episodes time out."""
-    path = fresh_policy(tmp_path / "cot.npz", problem="cot", seed=12, episode_timeout_s=1.2)  # 30 steps
+    path = fresh_policy(
+        tmp_path / "cot.npz", problem="cot", seed=12, episode_timeout_s=1.2, work_measure=work_measure
+    )  # 30 steps
     starts = [
         ("flat", FLAT),
         ("flat", InitialCondition(stance="R")),

@@ -164,7 +164,7 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``episode_timeout_s`` | 20.0 | truncate after this simulated time (s) |
     | ``torque_limit_nm`` | 8.0 | the action bounds and the motor limit (N m) |
     | ``walk_footstep_reward`` | 10.0 | reward per footstep of the walk problem |
-    | ``work_measure`` | ``"motor"`` | what the per-joule reward charges: motor, positive, decision |
+    | ``work_measure`` | ``"positive"`` | what the per-joule reward charges: motor, positive, decision |
     | ``observation`` | ``"full"`` | ``"full"`` (19 numbers) or ``"symmetric"`` (the paper's 6) |
     | ``reset_noise_scale`` | 0.0 | noise on the initial condition (rad, rad/s) |
     | ``n_discrete`` | ``None`` | ``Discrete(n)`` torques instead of the ``Box`` |

@@ -130,8 +130,13 @@ class Policy:
 
     @property
     def config(self) -> dict[str, Any]:
-        """The run configuration the policy was learned with (a dict)."""
-        return self.metadata["config"]
+        """The run configuration the policy was learned with (a dict).
+
+        Files written before ``work_measure`` existed were learned charging all motor
+        work: their config reads ``work_measure = "motor"``.
+        """
+        config = self.metadata["config"]
+        return config if "work_measure" in config else {**config, "work_measure": "motor"}
 
     def walker_settings(self) -> dict[str, Any]:
         """Control rate and physics step the policy was learned at."""

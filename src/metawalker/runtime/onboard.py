@@ -146,11 +146,13 @@ class OnboardController:
         self.ticks_per_control = steps_per_control(self.control_dt_s, self.physics_dt_s)
         self.torque_limit_nm = float(self.spec.torque_limit_nm)
         self.scheme = self.spec.scheme()
-        if keep_learning and self.scheme.work_measure != "motor":
+        if keep_learning and self.scheme.work_measure not in ("motor", "positive"):
             raise ValueError(
                 f"the policy was learned with work_measure={self.scheme.work_measure!r}; on-board learning "
-                "pays for the motor work it measures (work_measure='motor') only"
+                "pays for the motor work it measures: work_measure 'motor' or 'positive'"
             )
+        self._positive_work = self.scheme.work_measure == "positive"
+        self._pw0 = 0.0
         self.gait = gait if gait is not None else GaitLogic()
         self.gait.validate()
         self.episode_limits = keep_learning if episode_limits is None else episode_limits
@@ -227,6 +229,7 @@ class OnboardController:
         self._started = True
         self._ankle_x = 0.0
         self._x0 = self.hip_x_m(readings)
+        self._pw0 = float(self._ks[KS_POSITIVE_WORK])
         obs = self._state(readings)
         if self.agent is not None:
             self._action = self.agent.begin(obs, self._eps0 * self._decay**self.learning_time_s)
@@ -331,7 +334,8 @@ class OnboardController:
             self.hip_x_m(readings) - self._x0,
         )
         self.last_measures = measures
-        self.last_reward = reward = self.scheme.reward(measures, self.control_dt_s)
+        work = -self._pw0 + float(self._ks[KS_POSITIVE_WORK]) if self._positive_work else None
+        self.last_reward = reward = self.scheme.reward(measures, self.control_dt_s, work)
         ends = [end] if end is not None else []
         if self.episode_limits:
             if self.footsteps >= self._max_footsteps:
@@ -359,6 +363,7 @@ class OnboardController:
         self._out[:] = 0.0
         self._ticks = 0
         self._x0 = self.hip_x_m(readings)
+        self._pw0 = float(self._ks[KS_POSITIVE_WORK])
         if outcome is None:
             self._set_torque()
         else:

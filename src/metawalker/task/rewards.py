@@ -16,7 +16,8 @@ speed_cot      +350 per m          -8.3 per J     -56 per s   -333 per s
 
 "per m" is paid at each counted footstep in proportion to its length (the
 forward distance between the feet at heel strike); "per J" in proportion to the
-motor work in the control step; "per s" in proportion to the control step's
+work in the control step that the scheme's ``work_measure`` names (see
+:data:`WORK_MEASURES`; positive motor work by default); "per s" in proportion to the control step's
 length; "hip moves backward" for every control step in which the hip ends up
 behind where it started.
 """
@@ -63,6 +64,7 @@ PROBLEMS = ("walk", "cot", "speed", "speed_cot")
 """The optimization problems, by name."""
 
 WORK_MEASURES = ("motor", "positive", "decision")
+DEFAULT_WORK_MEASURE = "positive"
 """What the "per J" reward charges, by name:
 
 - ``motor``: the motor work of the control step, the integral of ``|torque *
@@ -101,7 +103,7 @@ class RewardScheme:
     per_joule: float = 0.0
     per_second: float = 0.0
     backward_per_second: float = BACKWARD_PENALTY_PER_S
-    work_measure: str = "motor"
+    work_measure: str = DEFAULT_WORK_MEASURE
 
     def __post_init__(self) -> None:
         if self.work_measure not in WORK_MEASURES:
@@ -142,7 +144,7 @@ class RewardScheme:
 
 
 def reward_scheme(
-    problem: str, walk_footstep_reward: float = WALK_FOOTSTEP_REWARD, work_measure: str = "motor"
+    problem: str, walk_footstep_reward: float = WALK_FOOTSTEP_REWARD, work_measure: str = DEFAULT_WORK_MEASURE
 ) -> RewardScheme:
     """The reward scheme of ``problem`` (``walk``, ``cot``, ``speed`` or ``speed_cot``)."""
     w = work_measure

@@ -23,6 +23,7 @@ from metawalker.robot.mjcf import SimOptions
 from metawalker.robot.params import META
 from metawalker.robot.terrain import parse_terrain
 from metawalker.task.rewards import (
+    DEFAULT_WORK_MEASURE,
     PROBLEMS,
     WALK_FOOTSTEP_REWARD,
     WORK_MEASURES,
@@ -181,7 +182,7 @@ class TaskSpec(EpisodeSpec):
         WALK_FOOTSTEP_REWARD, "per footstep", "reward per counted footstep of the walk problem"
     )
     work_measure: str = setting(
-        "motor",
+        DEFAULT_WORK_MEASURE,
         "",
         "what the per-joule reward charges: motor (integral of |tau w|), positive (of max(tau w, 0)) "
         "or decision (|tau w| dt from the state at the step's start)",
