@@ -783,6 +783,107 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- onboard
+def _non_negative_float(name: str) -> Callable[[str], float]:
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not (math.isfinite(value) and value >= 0):
+            raise argparse.ArgumentTypeError(f"{name} must be >= 0, got {text}")
+        return value
+
+    return parse
+
+
+def cmd_onboard(args: argparse.Namespace) -> int:
+    from metawalker.io.policyfile import PolicyFileError, load_policy
+    from metawalker.runs import RunConfig, make_episode
+    from metawalker.runtime import OnboardController, run_loop
+    from metawalker.sim.link import SimLink
+
+    name = "metawalker onboard"
+    if args.save and not args.keep_learning:
+        raise UsageError(f"{name}: --save needs --keep-learning (a greedy run learns nothing)")
+    try:
+        policy = load_policy(args.policy)
+    except PolicyFileError as exc:
+        raise UsageError(f"{name}: {exc}") from None
+    try:
+        ctl = OnboardController(policy, keep_learning=args.keep_learning, seed=args.seed)
+    except ValueError as exc:
+        raise UsageError(f"{name}: {exc}") from None
+    tick_ms = ctl.physics_dt_s * 1e3
+    delay_steps = round(args.delay_ms / tick_ms)
+    if abs(delay_steps * tick_ms - args.delay_ms) > 1e-9 * max(1.0, args.delay_ms):
+        raise UsageError(
+            f"{name}: --delay-ms must be a whole number of {tick_ms:g} ms ticks, got {args.delay_ms:g}"
+        )
+    episode = make_episode(RunConfig.from_dict(policy.config), "flat")
+    link = SimLink(episode.walker, delay_steps=delay_steps, noise_sigma=args.noise, seed=args.noise_seed)
+    live_tty = sys.stdout.isatty() and not args.json
+    live = sys.stdout if not args.json else sys.stderr
+
+    def on_second(r) -> None:
+        line = (
+            f"t {r.time_s:5.0f} s  footsteps {r.footsteps:4d}  speed {r.speed_mps:5.3f} m/s  "
+            f"torque {r.last_torque_nm:+6.3f} N m  episodes {r.episodes}"
+        )
+        if r.realtime:
+            line += f"  missed {r.missed_deadlines}"
+        if live_tty:
+            print("\r" + line, end="", file=live, flush=True)
+        else:
+            print(line, file=live, flush=True)
+
+    try:
+        report = run_loop(link, ctl, args.seconds, realtime=args.realtime, on_second=on_second)
+    finally:
+        link.close()
+    if live_tty:
+        print(file=live)
+    result = {
+        "policy": str(args.policy),
+        "link": args.link,
+        "keep_learning": args.keep_learning,
+        "tick_ms": tick_ms,
+        "delay_steps": delay_steps,
+        "noise": args.noise,
+        **report.to_dict(),
+    }
+    if args.save:
+        result["saved"] = str(ctl.save(args.save))
+
+    def human(r: dict[str, Any]) -> str:
+        lines = [
+            f"onboard on the {r['link']} link ({'learning' if r['keep_learning'] else 'greedy'}, "
+            f"tick {r['tick_ms']:g} ms, delay {r['delay_steps']} ticks, noise {r['noise']:g}): "
+            f"{r['time_s']:.1f} s in {r['wall_s']:.1f} s wall",
+            f"  footsteps          {r['footsteps']}",
+            f"  distance           {r['distance_m']:.3f} m",
+            f"  speed              {r['speed_mps']:.3f} m/s",
+            f"  cost of transport  {_fmt(r['cost_of_transport'], 4)}",
+            f"  episodes           {r['episodes']} ({', '.join(r['outcomes']) or 'none ended'})",
+            f"  outcome            {r['outcome']}",
+        ]
+        if r["realtime"]:
+            lines.append(
+                f"  missed deadlines   {r['missed_deadlines']} of {r['ticks']} ticks "
+                f"(worst {r['worst_late_ms']:.2f} ms late)"
+            )
+            lines.append(
+                f"  tick work          mean {r['mean_tick_us']:.0f} us, longest {r['max_tick_ms']:.2f} ms, "
+                f"{r['overruns']} ticks longer than {r['tick_ms']:g} ms"
+            )
+        if "saved" in r:
+            lines.append(f"  saved              {r['saved']}")
+        return "\n".join(lines)
+
+    _emit(result, args.json, human)
+    return 0
+
+
 # --------------------------------------------------------------------------- bench
 def cmd_bench(args: argparse.Namespace) -> int:
     from metawalker import benchmarks
@@ -961,6 +1062,44 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ex.add_argument("--json", action="store_true", help="print one JSON object")
     ex.set_defaults(func=cmd_export)
+
+    ob = sub.add_parser("onboard", help="run the on-board controller on a robot link (the simulated robot)")
+    ob.add_argument(
+        "--link", choices=["sim"], required=True, help="the robot: sim, the MuJoCo model behind the link"
+    )
+    ob.add_argument("--policy", required=True, metavar="FILE", help="a policy file (.npz)")
+    ob.add_argument(
+        "--keep-learning", action="store_true", help="learn on board, restarting after every episode"
+    )
+    ob.add_argument(
+        "--save", metavar="FILE", default=None, help="with --keep-learning: write the policy here"
+    )
+    ob.add_argument("--seed", type=int, default=None, help="exploration seed (default: the policy's)")
+    ob.add_argument(
+        "--seconds", type=_positive_float("--seconds", MAX_EPISODE_S), default=20.0, help="robot time (s)"
+    )
+    ob.add_argument(
+        "--realtime",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="pace the ticks to the wall clock and count missed deadlines (default on)",
+    )
+    ob.add_argument(
+        "--delay-ms",
+        type=_non_negative_float("--delay-ms"),
+        default=0.0,
+        help="control delay, whole ticks (ms)",
+    )
+    ob.add_argument(
+        "--noise",
+        type=_non_negative_float("--noise"),
+        default=0.0,
+        metavar="SIGMA",
+        help="Gaussian noise on every encoder angle (rad) and rate (rad/s)",
+    )
+    ob.add_argument("--noise-seed", type=int, default=0, help="seed of the sensor noise")
+    ob.add_argument("--json", action="store_true", help="print one JSON object (live lines go to stderr)")
+    ob.set_defaults(func=cmd_onboard)
 
     b = sub.add_parser("bench", help="throughput benchmarks, one core")
     b.add_argument(

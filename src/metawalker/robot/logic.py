@@ -162,6 +162,21 @@ class Readings(NamedTuple):
     hip_x_m: float | None = None
 
 
+class Command(NamedTuple):
+    """What the actuators get after a tick.
+
+    :param hip_torque_nm: the hip motor's torque on the angle ``left thigh -
+        right thigh`` (N m): positive swings the right leg forward relative to
+        the left. Already mirrored and clipped to the motor's limit.
+    :param knee_latch_l: the left knee latch engaged (True) or released.
+    :param knee_latch_r: the right knee latch.
+    """
+
+    hip_torque_nm: float
+    knee_latch_l: bool
+    knee_latch_r: bool
+
+
 def steps_per_control(control_dt_s: float, physics_dt_s: float) -> int:
     """Whole number of physics (hardware) ticks in one control step; ``ValueError`` otherwise."""
     if not (control_dt_s > 0 and math.isfinite(control_dt_s)):
@@ -400,6 +415,7 @@ def logic_tick(
 
 __all__ = [
     "DEFAULT_CONTROL_HZ",
+    "Command",
     "GaitLogic",
     "Readings",
     "ankle_behind_hip",

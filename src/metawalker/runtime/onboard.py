@@ -57,6 +57,7 @@ from metawalker.robot.logic import (
     OUT_STEP_LENGTH,
     OUT_TOUCHDOWNS,
     OUT_WORK,
+    Command,
     GaitLogic,
     Readings,
     ankle_behind_hip,
@@ -74,21 +75,6 @@ Side = Literal["L", "R"]
 
 OUTCOME_ORDER = (Outcome.FELL, Outcome.BLEW_UP, Outcome.FOOTSTEPS, Outcome.TIMED_OUT, Outcome.FLOOR_ENDED)
 """When several ends apply to one control step, the first of these wins (as in the simulator)."""
-
-
-class Command(NamedTuple):
-    """What the actuators get after a tick.
-
-    :param hip_torque_nm: the hip motor's torque on the angle ``left thigh -
-        right thigh`` (N m): positive swings the right leg forward relative to
-        the left. Already mirrored and clipped to the motor's limit.
-    :param knee_latch_l: the left knee latch engaged (True) or released.
-    :param knee_latch_r: the right knee latch.
-    """
-
-    hip_torque_nm: float
-    knee_latch_l: bool
-    knee_latch_r: bool
 
 
 class StepMeasures(NamedTuple):
