@@ -7,6 +7,14 @@ latches, run Meta's PD hip controller when it is switched on, integrate motor
 work and watch for falls and numerical blow-up. Nothing here knows about
 learning, rewards or episodes.
 
+A second loop (:func:`make_actuated_stepper`) models the motor between the
+controller and the hip at physics rate, for the transfer studies: a delay of
+whole physics steps, a first-order lag, a torque gain per control step, and
+noisy, quantised readings for Meta's PD. It runs the same per-physics-step
+logic, one physics step per call of the first loop, so with none of these
+it gives the same trajectory bit for bit; the Walker uses it only when asked
+(``Walker.set_actuation``), and the default loop is untouched.
+
 Every model address the loop touches (joints, sensors, equalities, feet) is
 looked up by name when the Walker compiles its model (:func:`model_layout`) and
 passed in as an integer array, so the loop is right on every floor, whatever
@@ -92,6 +100,17 @@ CFG_PD_REF = 13  # PD reference lead (rad)
 CFG_TORQUE_LIMIT = 14  # motor torque limit (N m)
 CFG_SIZE = 15
 
+# Actuation state (float64 array) of the second loop; see make_actuated_stepper.
+ACT_COMMAND = 0  # the controller's motor torque for this control step (N m), or the PD's latest
+ACT_GAIN = 1  # torque gain in this control step (torque ripple; 1: none)
+ACT_DELAY = 2  # physics steps from a torque's choice to its effect
+ACT_ALPHA = 3  # first-order lag per physics step, 1 - exp(-dt / tau); 1: no lag
+ACT_LAGGED = 4  # the lag's output (N m)
+ACT_HEAD = 5  # where the delay line writes next
+ACT_SUBSTEP = 6  # physics steps into the control step (the row of the PD's sensor noise)
+ACT_QUANTUM = 7  # resolution of the PD's reading of the angle between the thighs (rad); 0: exact
+ACT_SIZE = 8
+
 # Per-call output (float64 array).
 OUT_FOOTSTEPS = 0  # counted footsteps in this control step
 OUT_STEP_LENGTH = 1  # summed length of those footsteps (m)
@@ -173,16 +192,22 @@ def _write_obs(qpos, qvel, lay, stance, obs):
 
 
 @_jit
-def _pd_torque(qpos, qvel, lay, stance, cfg):
-    """Meta's PD law on the motor: the swing thigh pulled to the reference lead."""
-    swing = 1 - stance
-    lead = qpos[lay[L_QHIP + stance]] - qpos[lay[L_QHIP + swing]]
-    lead_rate = qvel[lay[L_VHIP + stance]] - qvel[lay[L_VHIP + swing]]
+def _pd_law(lead, lead_rate, stance, cfg):
+    """Meta's PD law on the motor for the swing thigh's lead (rad) and its rate (rad/s)."""
     tau = cfg[CFG_PD_KP] * (cfg[CFG_PD_REF] - lead) - cfg[CFG_PD_KD] * lead_rate
     limit = cfg[CFG_TORQUE_LIMIT]
     tau = limit if tau > limit else (-limit if tau < -limit else tau)
     # Motor frame: positive swings the right leg forward relative to the left.
     return -tau if stance == 1 else tau
+
+
+@_jit
+def _pd_torque(qpos, qvel, lay, stance, cfg):
+    """Meta's PD law on the motor: the swing thigh pulled to the reference lead."""
+    swing = 1 - stance
+    lead = qpos[lay[L_QHIP + stance]] - qpos[lay[L_QHIP + swing]]
+    lead_rate = qvel[lay[L_VHIP + stance]] - qvel[lay[L_VHIP + swing]]
+    return _pd_law(lead, lead_rate, stance, cfg)
 
 
 @_jit
@@ -290,6 +315,90 @@ def _control_step(
     return status
 
 
+@_jit
+def _actuated_torque(qpos, qvel, lay, ks, cfg, act, line, noise, pd_every):
+    """The motor torque (N m) in the coming physics step, and the actuation state advanced by it.
+
+    The command (the control step's, or the PD's when it samples, from readings with
+    ``noise`` added and quantised) goes through the delay line, then the lag, then the
+    gain, and is clipped to the motor's limit.
+    """
+    k = int(act[ACT_SUBSTEP])
+    if pd_every > 0:
+        if ks[KS_PD_COUNTDOWN] <= 0.0:
+            stance = int(ks[KS_STANCE])
+            swing = 1 - stance
+            row = k if k < noise.shape[0] else noise.shape[0] - 1
+            lead = qpos[lay[L_QHIP + stance]] - qpos[lay[L_QHIP + swing]] + noise[row, 0]
+            quantum = act[ACT_QUANTUM]
+            if quantum > 0.0:
+                lead = np.floor(lead / quantum + 0.5) * quantum
+            lead_rate = qvel[lay[L_VHIP + stance]] - qvel[lay[L_VHIP + swing]] + noise[row, 1]
+            act[ACT_COMMAND] = _pd_law(lead, lead_rate, stance, cfg)
+            ks[KS_PD_COUNTDOWN] = pd_every
+        ks[KS_PD_COUNTDOWN] -= 1.0
+    torque = act[ACT_COMMAND]
+    if act[ACT_DELAY] > 0.0:
+        # A line of delay + 1 slots: the slot after the one written was written delay steps ago.
+        head = int(act[ACT_HEAD])
+        line[head] = torque
+        head = head + 1 if head + 1 < line.shape[0] else 0
+        act[ACT_HEAD] = head
+        torque = line[head]
+    if act[ACT_ALPHA] < 1.0:
+        act[ACT_LAGGED] += act[ACT_ALPHA] * (torque - act[ACT_LAGGED])
+        torque = act[ACT_LAGGED]
+    if act[ACT_GAIN] != 1.0:
+        torque *= act[ACT_GAIN]
+        limit = cfg[CFG_TORQUE_LIMIT]
+        torque = limit if torque > limit else (-limit if torque < -limit else torque)
+    act[ACT_SUBSTEP] = k + 1
+    return torque
+
+
+@_jit
+def _actuated_step(
+    step_fn,
+    model_ptr,
+    data_ptr,
+    n_substeps,
+    qpos,
+    qvel,
+    sensordata,
+    eq_active,
+    xpos,
+    ctrl,
+    lay,
+    ks,
+    cfg,
+    out,
+    obs,
+    act,
+    line,
+    noise,
+    part,
+):
+    # The PD is sampled here, on the readings; the inner loop applies the torque it is given.
+    pd_every = int(cfg[CFG_PD_EVERY])
+    cfg[CFG_PD_EVERY] = 0.0
+    for i in range(OUT_SIZE):
+        out[i] = 0.0
+    status = _RUNNING
+    for _ in range(n_substeps):
+        torque = _actuated_torque(qpos, qvel, lay, ks, cfg, act, line, noise, pd_every)
+        cfg[CFG_TORQUE] = torque
+        ctrl[0] = torque
+        views = (qpos, qvel, sensordata, eq_active, xpos, ctrl)
+        status = _control_step(step_fn, model_ptr, data_ptr, 1, *views, lay, ks, cfg, part, obs)
+        for i in range(OUT_SIZE):
+            out[i] += part[i]
+        if status != _RUNNING:
+            break
+    cfg[CFG_PD_EVERY] = pd_every
+    out[OUT_STATUS] = status
+    return status
+
+
 MJ_STEP = _load_mj_step()
 COMPILED = MJ_STEP is not None
 """True when the inner loop runs compiled (Numba + MuJoCo's C ``mj_step``)."""
@@ -324,4 +433,67 @@ def make_stepper(model: mujoco.MjModel, data: mujoco.MjData, compiled: bool = Tr
     return stepper_py
 
 
-__all__ = ["COMPILED", "SimStatus", "make_stepper", "model_layout", "write_obs"]
+def make_actuated_stepper(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    act: np.ndarray,
+    line: np.ndarray,
+    noise: np.ndarray,
+    compiled: bool = True,
+) -> Callable[..., int]:
+    """Like :func:`make_stepper`, with the motor modelled at physics rate.
+
+    ``act`` is the actuation state (``ACT_*``), ``line`` the delay line (``delay + 1``
+    torques, N m), ``noise`` the PD's reading errors in this control step, one row per
+    physics step: (angle between the thighs in rad, its rate in rad/s). At every
+    physics step the command (``act[ACT_COMMAND]``, or Meta's PD when it is on and
+    samples) is delayed by ``act[ACT_DELAY]`` steps, lagged, multiplied by
+    ``act[ACT_GAIN]``, clipped, applied, and then the first loop's logic runs for that
+    one step. The caller sets ``act[ACT_SUBSTEP] = 0`` at every control step.
+    """
+    views = (data.qpos, data.qvel, data.sensordata, data.eq_active, data.xpos, data.ctrl)
+    part = np.zeros(OUT_SIZE)
+    if compiled and COMPILED:
+        kernel = _actuated_step
+        fn, mp, dp = MJ_STEP, model._address, data._address
+
+        def stepper(n, lay, ks, cfg, out, obs):
+            return kernel(fn, mp, dp, n, *views, lay, ks, cfg, out, obs, act, line, noise, part)
+
+        return stepper
+
+    inner = make_stepper(model, data, compiled=False)
+    torque_of = getattr(_actuated_torque, "py_func", _actuated_torque)
+    ctrl = data.ctrl
+
+    def stepper_py(n, lay, ks, cfg, out, obs):
+        # The same loop as _actuated_step, around mujoco.mj_step.
+        pd_every = int(cfg[CFG_PD_EVERY])
+        cfg[CFG_PD_EVERY] = 0.0
+        out[:] = 0.0
+        status = _RUNNING
+        try:
+            for _ in range(n):
+                torque = torque_of(data.qpos, data.qvel, lay, ks, cfg, act, line, noise, pd_every)
+                cfg[CFG_TORQUE] = torque
+                ctrl[0] = torque
+                status = inner(1, lay, ks, cfg, part, obs)
+                out += part
+                if status != _RUNNING:
+                    break
+        finally:
+            cfg[CFG_PD_EVERY] = pd_every
+        out[OUT_STATUS] = status
+        return status
+
+    return stepper_py
+
+
+__all__ = [
+    "COMPILED",
+    "SimStatus",
+    "make_actuated_stepper",
+    "make_stepper",
+    "model_layout",
+    "write_obs",
+]

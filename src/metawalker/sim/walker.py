@@ -9,6 +9,12 @@ blew up) and measures (hip position and speed, motor work, cost of transport).
 It knows nothing of learning, rewards or episodes: how long an episode lasts
 and what ends it is the task's business (:mod:`metawalker.task`).
 
+By default the motor is ideal: the torque given to a control step (or Meta's
+PD output) acts at once and exactly. :meth:`Walker.set_actuation` puts a
+modelled motor in between, at physics rate (a delay, a lag, a torque gain per
+control step, noisy and quantised readings for the PD), for studies of how a
+controller transfers to the real robot; it costs nothing when it is off.
+
 Angles are absolute (against the vertical), positive when the top of a link is
 ahead of its bottom; torques are in N m; the hip torque is the motor torque on
 the angle ``left thigh - right thigh``, so a positive torque swings the right
@@ -133,6 +139,8 @@ class WalkerSnapshot:
     :param control_steps: control steps since reset.
     :param status: what the physics said last.
     :param start_x_m: hip position at reset (m).
+    :param motor: the modelled motor's state (actuation state, then the delay line), or
+        ``None`` for the ideal motor.
     """
 
     physics: np.ndarray
@@ -141,6 +149,42 @@ class WalkerSnapshot:
     control_steps: int
     status: SimStatus
     start_x_m: float
+    motor: np.ndarray | None = None
+
+
+MAX_DELAY_STEPS = 4000
+"""The longest motor delay a Walker models (physics steps: 2 s at the default 0.5 ms step)."""
+
+
+@dataclass(frozen=True)
+class Actuation:
+    """A modelled motor between the controller and the hip (see :meth:`Walker.set_actuation`).
+
+    :param delay_steps: physics steps from a torque's choice (the start of a control step,
+        or a sample of Meta's in-loop PD) to the step where it first acts. Before the first
+        choice has arrived the motor gives 0 N m.
+    :param lag_s: time constant of a first-order lag of the motor torque behind the
+        delayed command (s), integrated exactly over each physics step (zero-order hold);
+        0: none.
+    :param pd_angle_quantum_rad: resolution of the in-loop PD's reading of the angle between
+        the thighs (rad), e.g. ``2 pi / 4096`` for a 12-bit encoder; 0: exact.
+    """
+
+    delay_steps: int = 0
+    lag_s: float = 0.0
+    pd_angle_quantum_rad: float = 0.0
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first impossible value."""
+        d = self.delay_steps
+        if isinstance(d, bool) or not isinstance(d, int) or not 0 <= d <= MAX_DELAY_STEPS:
+            raise ValueError(
+                f"motor delay must be a whole number of physics steps in [0, {MAX_DELAY_STEPS}], got {d!r}"
+            )
+        for name in ("lag_s", "pd_angle_quantum_rad"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"actuation {name} must be a finite value >= 0, got {value!r}")
 
 
 class JointReadings(NamedTuple):
@@ -262,7 +306,11 @@ class Walker:
         self.xml = build_mjcf(params, self.terrain, self.physics, self.torque_limit_nm)
         self.model = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.model)
-        self._stepper = K.make_stepper(self.model, self.data)
+        self._stepper = self._ideal_stepper = K.make_stepper(self.model, self.data)
+        self._actuation: Actuation | None = None
+        self._act: np.ndarray | None = None
+        self._line = np.zeros(1)
+        self._noise = np.zeros((0, 2))
         self._lay = K.model_layout(self.model)
         lay = self._lay
         self._q_x, self._q_z, self._q_pitch = int(lay[K.L_QX]), int(lay[K.L_QZ]), int(lay[K.L_QPITCH])
@@ -383,6 +431,8 @@ class Walker:
         self._ks[K.KS_UNLATCH_TIMER] = -1.0
         self._ks[K.KS_SINCE_TOUCHDOWN] = 1.0
         self._cfg[K.CFG_TORQUE] = 0.0
+        if self._act is not None:
+            self._reset_motor()
         K.write_obs(d.qpos, d.qvel, self._lay, stance, self._obs)
         self._steps = 0
         self._status = SimStatus.RUNNING
@@ -395,8 +445,9 @@ class Walker:
         spec = mujoco.mjtState.mjSTATE_INTEGRATION
         physics = np.empty(mujoco.mj_stateSize(self.model, spec))
         mujoco.mj_getState(self.model, self.data, physics, spec)
+        motor = None if self._act is None else np.concatenate([self._act, self._line])
         return WalkerSnapshot(
-            physics, self._ks.copy(), self._cfg[K.CFG_TORQUE], self._steps, self._status, self._start_x
+            physics, self._ks.copy(), self._cfg[K.CFG_TORQUE], self._steps, self._status, self._start_x, motor
         )
 
     def restore(self, snap: WalkerSnapshot) -> np.ndarray:
@@ -408,6 +459,13 @@ class Walker:
         self._steps = snap.control_steps
         self._status = snap.status
         self._start_x = snap.start_x_m
+        if (snap.motor is None) != (self._act is None) or (
+            snap.motor is not None and snap.motor.size != self._act.size + self._line.size
+        ):
+            raise ValueError("the snapshot was taken with another motor model (set_actuation)")
+        if snap.motor is not None:
+            self._act[:] = snap.motor[: K.ACT_SIZE]
+            self._line[:] = snap.motor[K.ACT_SIZE :]
         K.write_obs(self.data.qpos, self.data.qvel, self._lay, int(self._ks[K.KS_STANCE]), self._obs)
         return self._obs
 
@@ -494,6 +552,74 @@ class Walker:
         every = self._cfg[K.CFG_PD_EVERY]
         return None if every == 0 else 1.0 / (every * self.physics.physics_dt_s)
 
+    # ------------------------------------------------------------------ the motor
+    def set_actuation(self, actuation: Actuation | None) -> None:
+        """Model the motor at physics rate (``actuation``), or make it ideal again (``None``).
+
+        With an :class:`Actuation`, every physics step applies the command chosen
+        ``delay_steps`` physics steps earlier (the control step's torque, or Meta's PD
+        output when the PD runs in the loop), through the lag, times
+        :attr:`torque_gain`, clipped to the motor's limit; the in-loop PD reads the
+        angle between the thighs and its rate with :attr:`pd_sensor_noise` added and the
+        angle quantised. With every value at zero, and the gain and noise untouched,
+        the walk is the ideal motor's, bit for bit. Takes effect at the next
+        :meth:`reset` (which starts the motor at rest: 0 N m, empty delay line).
+        ``None`` (the default) runs the ideal motor's loop, which does none of this.
+        """
+        if actuation is None:
+            self._actuation, self._act = None, None
+            self._stepper = self._ideal_stepper
+            return
+        actuation.validate()
+        self._actuation = actuation
+        self._act = np.zeros(K.ACT_SIZE)
+        self._line = np.zeros(actuation.delay_steps + 1)
+        self._noise = np.zeros((self.n_substeps, 2))
+        self._stepper = K.make_actuated_stepper(self.model, self.data, self._act, self._line, self._noise)
+        self._reset_motor()
+
+    def _reset_motor(self) -> None:
+        act, a = self._act, self._actuation
+        act[:] = 0.0
+        act[K.ACT_GAIN] = 1.0
+        act[K.ACT_DELAY] = a.delay_steps
+        lag = a.lag_s
+        act[K.ACT_ALPHA] = 1.0 if lag == 0 else -math.expm1(-self.physics.physics_dt_s / lag)
+        act[K.ACT_QUANTUM] = a.pd_angle_quantum_rad
+        self._line[:] = 0.0
+        self._noise[:] = 0.0
+
+    @property
+    def actuation(self) -> Actuation | None:
+        """The modelled motor, or ``None`` for the ideal one."""
+        return self._actuation
+
+    def _motor_state(self) -> np.ndarray:
+        if self._act is None:
+            raise RuntimeError("the ideal motor has no gain or sensor noise: call set_actuation() first")
+        return self._act
+
+    @property
+    def torque_gain(self) -> float:
+        """Factor on the motor torque in the coming control steps (torque ripple; 1 after reset)."""
+        return float(self._motor_state()[K.ACT_GAIN])
+
+    @torque_gain.setter
+    def torque_gain(self, gain: float) -> None:
+        if not (math.isfinite(gain) and gain >= 0):
+            raise ValueError(f"torque gain must be a finite factor >= 0, got {gain!r}")
+        self._motor_state()[K.ACT_GAIN] = gain
+
+    @property
+    def pd_sensor_noise(self) -> np.ndarray:
+        """The in-loop PD's reading errors in the coming control step, written in place.
+
+        Shape ``(n_substeps, 2)``: row ``i`` is added at the ``i``-th physics step of the
+        control step to the angle between the thighs (rad) and to its rate (rad/s).
+        """
+        self._motor_state()
+        return self._noise
+
     # ------------------------------------------------------------------ stepping
     def step(self, hip_torque_nm: float) -> StepResult:
         """Apply ``hip_torque_nm`` (motor frame, clipped to the limit) for one control step."""
@@ -533,7 +659,11 @@ class Walker:
             raise ValueError(f"hip torque must be finite, got {hip_torque_nm!r}")
         limit = self.torque_limit_nm
         tau = limit if tau > limit else (-limit if tau < -limit else tau)
-        if self._cfg[K.CFG_PD_EVERY] == 0:
+        if self._act is not None:
+            self._act[K.ACT_SUBSTEP] = 0.0
+            if self._cfg[K.CFG_PD_EVERY] == 0:
+                self._act[K.ACT_COMMAND] = tau
+        elif self._cfg[K.CFG_PD_EVERY] == 0:
             self.data.ctrl[0] = tau
             self._cfg[K.CFG_TORQUE] = tau
         return float(self.data.qpos[self._q_x])
