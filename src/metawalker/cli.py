@@ -449,6 +449,116 @@ def _finite(obj: Any) -> Any:
     return obj
 
 
+# --------------------------------------------------------------------------- transfer
+def _perturbation_overrides(items: list[str] | None, command: str) -> dict[str, Any]:
+    """``--set KEY=VALUE`` items as :class:`Perturbations` fields (TOML values; a number for a range)."""
+    import tomllib
+
+    from metawalker.task.perturbations import perturbation_fields
+
+    known = perturbation_fields()
+    ranges = {"delay_ms", "motor_lag_ms", "friction_scale"}
+    out: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise UsageError(f"metawalker {command}: --set needs KEY=VALUE, got {item!r}")
+        if key not in known:
+            raise UsageError(
+                f"metawalker {command}: --set {key}: unknown perturbation (known: {', '.join(known)})"
+            )
+        try:
+            parsed = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            raise UsageError(
+                f"metawalker {command}: --set {key}: not a number or a list: {value!r}"
+            ) from None
+        if key in ranges and isinstance(parsed, int | float) and not isinstance(parsed, bool):
+            parsed = [parsed, parsed]
+        out[key] = parsed
+    return out
+
+
+def cmd_transfer(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from metawalker.configtools import ConfigError, from_dict, to_dict
+    from metawalker.control.pd import PDController
+    from metawalker.experiments.transfer import TransferSettings, evaluate, policy_spec
+    from metawalker.io.policyfile import PolicyFileError, load_policy
+    from metawalker.report.stats import wilson_interval
+    from metawalker.task.perturbations import MIX, Perturbations, physics_steps
+    from metawalker.task.spec import TaskSpec
+
+    if not args.policies and not args.pd:
+        raise UsageError("metawalker transfer: give one or more policy files, or --pd for Meta's PD")
+    controllers = []
+    for name in args.policies:
+        try:
+            policy = load_policy(name)
+        except PolicyFileError as exc:
+            raise UsageError(f"metawalker transfer: {exc}") from None
+        controllers.append((name, policy.greedy_controller(), policy_spec(policy)))
+    if args.pd:
+        controllers.append(("pd", PDController(), TaskSpec()))
+    overrides = _perturbation_overrides(args.set, "transfer")
+    conditions = (
+        tuple(c.strip() for c in args.conditions.split(",") if c.strip()) if args.conditions else None
+    )
+    try:
+        mix = from_dict(Perturbations, to_dict(MIX) | overrides, "perturbations")
+        settings = TransferSettings(
+            episodes=args.episodes,
+            seed=args.seed,
+            perturbations=mix,
+            **({"conditions": conditions} if conditions else {}),
+        )
+        for _, _, spec in controllers:
+            physics_steps(mix.delay_ms, spec.physics_dt_s)
+    except (ConfigError, ValueError) as exc:
+        raise UsageError(f"metawalker transfer: {exc}") from None
+    bar = tqdm(
+        total=len(controllers) * len(settings.conditions),
+        unit="condition",
+        desc="transfer",
+        disable=args.json or args.quiet,
+    )
+    results = []
+    for source, controller, spec in controllers:
+        bar.set_postfix_str(controller.name, refresh=False)
+        result = evaluate(controller, spec, settings, progress=lambda _name: bar.update(1))
+        for row in result["conditions"]:
+            ci = wilson_interval(row["successes"], row["episodes"])
+            row["success_ci"] = [ci.low, ci.high]
+        results.append({"source": source} | result)
+    bar.close()
+    summary = {"episodes": settings.episodes, "seed": settings.seed, "controllers": results}
+
+    def human(r: dict[str, Any]) -> str:
+        lines = []
+        for c in r["controllers"]:
+            lines.append(
+                f"{c['controller']} ({c['source']}), {r['episodes']} episodes per condition, seed {r['seed']}"
+            )
+            lines.append(
+                f"  {'condition':<16} {'success':>8} {'rate':>5}  {'95 % interval':<13}  {'speed':>5}  "
+                f"{'CoT':>5}  perturbation"
+            )
+            for row in c["conditions"]:
+                lo, hi = row["success_ci"]
+                lines.append(
+                    f"  {row['condition']:<16} {row['successes']:>4}/{row['episodes']:<3} "
+                    f"{row['success_rate']:>5.2f}  [{lo:.2f}, {hi:.2f}]   {_fmt(row['speed_mps']):>5}  "
+                    f"{_fmt(row['cost_of_transport']):>5}  {row['perturbation']}"
+                )
+        lines.append("success: 16 footsteps; speed [m/s] and CoT: means over the successful episodes")
+        return "\n".join(lines)
+
+    _emit(_finite(summary), args.json, human)
+    return 0
+
+
 # --------------------------------------------------------------------------- learn
 def cmd_learn(args: argparse.Namespace) -> int:
     from tqdm import tqdm
@@ -458,6 +568,8 @@ def cmd_learn(args: argparse.Namespace) -> int:
     from metawalker.runs import RunConfig, learn
 
     fields: dict[str, Any] = {"seed": args.seed, "minutes": args.minutes} | _spec_values(args, LEARN_SETTINGS)
+    if args.randomize is not None:
+        fields["randomize"] = args.randomize
     initial, init, origin, t0, runs0 = None, None, None, 0.0, 0
     if args.from_file:
         try:
@@ -525,7 +637,9 @@ def cmd_learn(args: argparse.Namespace) -> int:
         walk = "never" if r["first_walk_minutes"] is None else f"{r['first_walk_minutes']:.1f} min"
         return "\n".join(
             [
-                f"{r['problem']} seed {r['seed']} on {r['terrain']}: {r['learning_time_min']:.1f} simulated "
+                f"{r['problem']} seed {r['seed']} on {r['terrain']}"
+                + (f" (robots drawn from {r['randomize']})" if r.get("randomize") else "")
+                + f": {r['learning_time_min']:.1f} simulated "
                 f"minutes, {r['learning_runs']} learning runs, {r['test_runs']} test runs"
                 + (" (interrupted)" if r["interrupted"] else ""),
                 f"  first 16-footstep test run  {walk}",
@@ -766,7 +880,7 @@ def _hz(args: argparse.Namespace) -> dict[str, float]:
 # --------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``metawalker`` command."""
-    from metawalker.runs import MAX_MINUTES
+    from metawalker.runs import MAX_MINUTES, RANDOMIZE
     from metawalker.task.spec import MAX_EPISODE_S, MIN_CONTROL_HZ
 
     p = _Parser(prog="metawalker", description="Learning to control the Meta passive dynamic walker.")
@@ -799,6 +913,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulated minutes of learning (default 60)",
     )
     lp.add_argument("--force-rate", action="store_true", help="continue a policy at another rate")
+    lp.add_argument(
+        "--randomize",
+        choices=RANDOMIZE,
+        default=None,
+        help="learn on robots drawn anew every learning run (domain randomisation): mix, or one "
+        "perturbation of 'metawalker transfer' (default: the --from policy's, else none: the paper)",
+    )
     _spec_options(lp, LEARN_SETTINGS, "the --from policy's, else ")
     lp.add_argument(
         "--from",
@@ -907,6 +1028,39 @@ def build_parser() -> argparse.ArgumentParser:
     _spec_options(ff, ("control_hz", "physics_dt_s", "torque_limit_nm"), "the policy's, else ")
     ff.add_argument("--json", action="store_true", help="print one JSON object")
     ff.set_defaults(func=cmd_footfall)
+
+    tr = sub.add_parser(
+        "transfer", help="success under what differs on the real robot: delay, noise, motor, masses, floor"
+    )
+    tr.add_argument("policies", nargs="*", metavar="POLICY", help="policy files (.npz)")
+    tr.add_argument(
+        "--pd", action="store_true", help="also evaluate Meta's PD (at 2 kHz in the physics loop)"
+    )
+    tr.add_argument(
+        "--episodes",
+        type=_int_at_least("--episodes", 1, 100_000),
+        default=100,
+        help="episodes per perturbed condition (default 100; the nominal robot gets one)",
+    )
+    tr.add_argument(
+        "--seed", type=_nonneg_int("--seed"), default=0, help="seed of the drawn robots (default 0)"
+    )
+    tr.add_argument(
+        "--conditions",
+        default=None,
+        help="comma-separated conditions (default all): nominal, delay, sensor_noise, quantization, "
+        "torque_ripple, motor_lag, masses, inertias, ankle_stiffness, friction, tiles, mix",
+    )
+    tr.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="a magnitude of the mix (and of that perturbation alone), e.g. --set delay_ms=10 (a fixed "
+        "10 ms), --set 'delay_ms=[0, 40]', --set encoder_bits=10, --set mass_scale=0.2",
+    )
+    tr.add_argument("--quiet", action="store_true", help="no progress bar")
+    tr.add_argument("--json", action="store_true", help="print one JSON object")
+    tr.set_defaults(func=cmd_transfer)
 
     b = sub.add_parser("bench", help="throughput benchmarks, one core")
     b.add_argument(

@@ -9,6 +9,12 @@ records the learning time so far (simulated minutes of learning runs only),
 footsteps, average hip speed, cost of transport and return. On a tiled floor
 the tile heights are drawn anew before every run, learning or test.
 
+With ``randomize`` (off by default) every learning run is on a robot drawn
+anew from a set of :mod:`metawalker.task.perturbations` (domain
+randomisation): the learner acts through the drawn delay and motor and learns
+from what its noisy sensors read. Test runs stay on the nominal robot, so the
+learning curve means what it means without it.
+
 :func:`learn` runs a whole session and, given an output folder, writes
 ``config.json``, ``curve.csv``, ``policy.npz`` and ``summary.json`` there.
 """
@@ -35,6 +41,7 @@ from metawalker.robot.mjcf import SimOptions
 from metawalker.robot.terrain import TileTerrain, parse_terrain
 from metawalker.sim.walker import Walker
 from metawalker.task.episode import Episode, EpisodeSummary, run_episode
+from metawalker.task.perturbations import CONDITIONS, PerturbedEpisodes, condition
 from metawalker.task.spec import TaskSpec, require_range, require_terrain
 
 MAX_MINUTES = 100_000.0
@@ -56,6 +63,9 @@ CURVE_FIELDS = (
 )
 """Columns of ``curve.csv``, one row per test run (``cost_of_transport`` from motor work
 ``|tau omega|``, ``positive_work_cot`` from positive work only)."""
+
+RANDOMIZE = ("none", *(c for c in CONDITIONS if c != "nominal"))
+"""What a learning session may randomise: nothing, one perturbation or the mix."""
 
 
 @dataclass(frozen=True)
@@ -88,6 +98,10 @@ class RunConfig(TaskSpec):
     :param test_every: a test run after every this many learning runs (20).
     :param learner: Watkins' Q(lambda) and exploration parameters.
     :param tiles: the tile coder.
+    :param randomize: learn on robots drawn anew for every learning run (domain
+        randomisation): ``none`` (the paper), ``mix`` (every perturbation of
+        :data:`metawalker.task.perturbations.MIX`) or one perturbation's name
+        (``delay``, ``sensor_noise``, ...); on the level floor only.
     """
 
     seed: int = 0
@@ -96,6 +110,7 @@ class RunConfig(TaskSpec):
     test_every: int = 20
     learner: LearnerParams = field(default_factory=LearnerParams)
     tiles: TileCodingConfig = field(default_factory=TileCodingConfig)
+    randomize: str = "none"
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -104,6 +119,14 @@ class RunConfig(TaskSpec):
         require_range("minutes", self.minutes, 0.0, MAX_MINUTES, "min", low_open=True)
         if self.test_every < 1:
             raise FieldError("test_every", f"must be >= 1, got {self.test_every}")
+        if self.randomize not in RANDOMIZE:
+            raise FieldError("randomize", f"must be one of {', '.join(RANDOMIZE)}, got {self.randomize!r}")
+        if self.randomize != "none" and (self.terrain != "flat" or self.terrain_changes):
+            raise FieldError(
+                "randomize",
+                f"draws its robots on the level floor: needs terrain = 'flat' and no terrain_changes, "
+                f"got terrain {self.terrain!r}" + (" with terrain_changes" if self.terrain_changes else ""),
+            )
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], path: str = "run") -> RunConfig:
@@ -118,8 +141,11 @@ class RunConfig(TaskSpec):
         return from_dict(cls, data, path)
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON/TOML-ready dict."""
-        return to_dict(self)
+        """A JSON/TOML-ready dict; ``randomize`` only when set, so the paper's runs keep their ids."""
+        data = to_dict(self)
+        if self.randomize == "none":
+            del data["randomize"]
+        return data
 
 
 @dataclass
@@ -212,6 +238,10 @@ class Session:
         self._floor_rng = np.random.default_rng(seeds[0])
         self._test_floor_rng = np.random.default_rng(seeds[1])
         self._changes = sorted(config.terrain_changes, key=lambda c: c.at_minutes)
+        self._robots: PerturbedEpisodes | None = None
+        if config.randomize != "none":
+            self._robots = PerturbedEpisodes(config, condition(config.randomize), config.scheme())
+            self._robot_rng = np.random.default_rng(np.random.SeedSequence([config.seed, 0xD0A1]))
 
     @property
     def learning_time_s(self) -> float:
@@ -237,8 +267,12 @@ class Session:
     def learning_run(self) -> EpisodeSummary:
         """One learning run (an episode with learning from every step)."""
         self._apply_terrain_changes()
-        self._new_floor(self._floor_rng)
-        summary = run_episode(self.episode, self.learner)
+        robots = self._robots
+        if robots is None:
+            self._new_floor(self._floor_rng)
+            summary = run_episode(self.episode, self.learner)
+        else:
+            summary = robots.run(self.learner, robots.draw(self._robot_rng), self._robot_rng)
         self.learning_runs += 1
         return summary
 
@@ -382,7 +416,8 @@ def summarize(
     walking = [r for r in curve if r.footsteps >= config.max_footsteps]
     speeds = [r.hip_speed_mps for r in walking]
     cots = [r.cost_of_transport for r in walking if r.cost_of_transport is not None]
-    return {
+    randomized = {} if config.randomize == "none" else {"randomize": config.randomize}
+    return randomized | {
         "problem": config.problem,
         "seed": config.seed,
         "terrain": config.terrain,

@@ -4,7 +4,8 @@ Every number that the report sets beside one of the paper's carries its sample
 size ``n`` and a 95 % interval. Means and medians over seeds get a percentile
 bootstrap (seeded, so the report is reproducible); success rates (runs that
 converged, floors coped with) get the Wilson score interval, which stays
-inside [0, 1] and is sound for small ``n`` and for rates of 0 or 1.
+inside [0, 1] and is sound for small ``n`` and for rates of 0 or 1. Two
+rankings of the same walkers are compared with Kendall's tau-b.
 """
 
 from __future__ import annotations
@@ -70,3 +71,28 @@ def wilson_interval(successes: int, n: int) -> Interval | None:
     centre = (p + z2 / (2 * n)) / (1 + z2 / n)
     half = Z_95 * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
     return Interval(p, max(0.0, centre - half), min(1.0, centre + half), n)
+
+
+def kendall_tau(a: list[float], b: list[float]) -> float | None:
+    """Kendall's tau-b of two scorings of the same items (ties allowed); ``None`` if undefined."""
+    if len(a) != len(b):
+        raise ValueError("the two scorings must score the same items")
+    concordant = discordant = ties_a = ties_b = 0
+    for i in range(len(a)):
+        for j in range(i + 1, len(a)):
+            da, db = a[i] - a[j], b[i] - b[j]
+            if da == 0 and db == 0:
+                continue
+            if da == 0:
+                ties_a += 1
+            elif db == 0:
+                ties_b += 1
+            elif (da > 0) == (db > 0):
+                concordant += 1
+            else:
+                discordant += 1
+    n_a = concordant + discordant + ties_b  # pairs that a orders
+    n_b = concordant + discordant + ties_a
+    if n_a == 0 or n_b == 0:
+        return None
+    return (concordant - discordant) / math.sqrt(n_a * n_b)

@@ -1,0 +1,220 @@
+"""Transfer robustness: how likely a walker is to survive the real robot.
+
+:func:`evaluate` runs a controller under each condition of
+:data:`metawalker.task.perturbations.CONDITIONS` (the nominal robot, every
+perturbation alone at its default magnitude, and all of them drawn together:
+the mix) for a number of episodes from the paper's initial condition, and
+counts the successes (the footstep limit, 16, reached) with the mean speed and
+cost of transport of the successful episodes. The nominal robot is
+deterministic, so it gets one episode.
+
+Episode ``k`` of a condition draws its robot from a generator seeded with
+``(seed, condition, k)`` and its noise from a second one, so every controller
+evaluated with the same seed meets the same robots (common random numbers: a
+ranking compares the walkers, not their luck), and one seed gives one result,
+bit for bit.
+
+:func:`evaluate_candidate` evaluates a finished run's policy for the report's
+"download candidates" table and keeps the result in
+``OUT/transfer/<run_id>.json``, reused while the policy file and the settings
+are the same.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from metawalker import __version__
+from metawalker.configtools import FieldError, to_dict
+from metawalker.io.files import read_json, write_json_atomic
+from metawalker.io.policyfile import Policy, load_policy
+from metawalker.task.episode import Controller
+from metawalker.task.perturbations import CONDITIONS, MIX, Perturbations, PerturbedEpisodes, condition
+from metawalker.task.spec import TaskSpec
+
+DEFAULT_EPISODES = 100
+"""Episodes per perturbed condition of ``metawalker transfer``."""
+MAX_EPISODES = 100_000
+"""The most episodes per condition."""
+TRANSFER_FOLDER = "transfer"
+"""Where a results folder keeps its candidates' transfer evaluations."""
+
+
+@dataclass(frozen=True)
+class TransferSettings:
+    """How a transfer evaluation runs.
+
+    :param episodes: episodes per perturbed condition (the nominal one gets one: it is
+        deterministic).
+    :param seed: seed of the drawn robots and their noise.
+    :param conditions: the conditions, names from :data:`~metawalker.task.perturbations.CONDITIONS`.
+    :param perturbations: the magnitudes (the mix; each single perturbation uses its part).
+    """
+
+    episodes: int = DEFAULT_EPISODES
+    seed: int = 0
+    conditions: tuple[str, ...] = CONDITIONS
+    perturbations: Perturbations = MIX
+
+    def __post_init__(self) -> None:
+        if isinstance(self.episodes, bool) or not isinstance(self.episodes, int):
+            raise FieldError("episodes", f"must be an integer, got {self.episodes!r}")
+        if not 1 <= self.episodes <= MAX_EPISODES:
+            raise FieldError("episodes", f"must be in [1, {MAX_EPISODES}], got {self.episodes}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**63:
+            raise FieldError("seed", f"must be an integer in [0, 2^63 - 1], got {self.seed!r}")
+        if not self.conditions:
+            raise FieldError("conditions", "needs at least one condition")
+        for name in self.conditions:
+            if name not in CONDITIONS:
+                raise FieldError("conditions", f"unknown condition {name!r}: use {', '.join(CONDITIONS)}")
+        if len(set(self.conditions)) != len(self.conditions):
+            raise FieldError("conditions", f"names one twice: {', '.join(self.conditions)}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (the record of what was evaluated)."""
+        return to_dict(self)
+
+
+def condition_key(name: str) -> int:
+    """A fixed integer for a condition's name, part of its episodes' seeds."""
+    return zlib.crc32(name.encode())
+
+
+def episode_generators(seed: int, name: str, episode: int) -> tuple[np.random.Generator, np.random.Generator]:
+    """The generators of episode ``episode`` of condition ``name``: (the robot's draw, the noise)."""
+    draw, noise = np.random.SeedSequence([seed, condition_key(name), episode]).spawn(2)
+    return np.random.default_rng(draw), np.random.default_rng(noise)
+
+
+def policy_spec(policy: Policy) -> TaskSpec:
+    """The episode a policy is evaluated in: its control rate, physics step and torque limit; 16 footsteps."""
+    c = policy.config
+    return TaskSpec(
+        control_hz=c["control_hz"],
+        physics_dt_s=c["physics_dt_s"],
+        torque_limit_nm=c.get("torque_limit_nm", TaskSpec.torque_limit_nm),
+    )
+
+
+def _mean(values: list[float]) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
+def evaluate_condition(
+    controller: Controller, spec: TaskSpec, name: str, settings: TransferSettings
+) -> dict[str, Any]:
+    """Run ``controller`` under condition ``name``: successes, speed and CoT of the successes, ends."""
+    p = condition(name, settings.perturbations)
+    robots = PerturbedEpisodes(spec, p)
+    n = 1 if p.nominal else settings.episodes
+    successes, speeds, cots = 0, [], []
+    ended: dict[str, int] = {}
+    for k in range(n):
+        draw_rng, noise_rng = episode_generators(settings.seed, name, k)
+        s = robots.run(controller, robots.draw(draw_rng), noise_rng)
+        ended[s.ended_by] = ended.get(s.ended_by, 0) + 1
+        if s.footsteps >= spec.max_footsteps:
+            successes += 1
+            speeds.append(s.hip_speed_mps)
+            if s.cost_of_transport is not None:
+                cots.append(s.cost_of_transport)
+    return {
+        "condition": name,
+        "perturbation": p.describe(),
+        "episodes": n,
+        "successes": successes,
+        "success_rate": successes / n,
+        "speed_mps": _mean(speeds),
+        "cost_of_transport": _mean(cots),
+        "ended_by": dict(sorted(ended.items())),
+    }
+
+
+def evaluate(
+    controller: Controller,
+    spec: TaskSpec,
+    settings: TransferSettings | None = None,
+    progress: Any = None,
+) -> dict[str, Any]:
+    """Evaluate ``controller`` under every condition of ``settings``; ``progress(name)`` after each."""
+    settings = settings if settings is not None else TransferSettings()
+    rows = []
+    for name in settings.conditions:
+        rows.append(evaluate_condition(controller, spec, name, settings))
+        if progress is not None:
+            progress(name)
+    return {
+        "controller": controller.name,
+        "control_hz": spec.control_hz,
+        "max_footsteps": spec.max_footsteps,
+        "settings": settings.to_dict(),
+        "conditions": rows,
+    }
+
+
+def file_sha256(path: Path) -> str:
+    """SHA-256 of a file's bytes."""
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def candidate_path(out: Path, run_id: str) -> Path:
+    """Where a results folder keeps a run's transfer evaluation."""
+    return Path(out) / TRANSFER_FOLDER / f"{run_id}.json"
+
+
+def cached_candidate(out: Path, run_id: str, settings: TransferSettings) -> dict[str, Any] | None:
+    """The stored evaluation of a run's policy with ``settings``, or ``None`` if there is none (or stale)."""
+    path = candidate_path(out, run_id)
+    policy = Path(out) / "runs" / run_id / "policy.npz"
+    if not path.is_file() or not policy.is_file():
+        return None
+    try:
+        stored = read_json(path)
+    except (OSError, ValueError):
+        return None
+    if not isinstance(stored, dict) or stored.get("settings") != settings.to_dict():
+        return None
+    if stored.get("policy_sha256") != file_sha256(policy):
+        return None
+    return stored
+
+
+def evaluate_candidate(out: Path, run_id: str, settings: TransferSettings) -> dict[str, Any]:
+    """The transfer evaluation of finished run ``run_id``'s policy, computed once and kept."""
+    stored = cached_candidate(out, run_id, settings)
+    if stored is not None:
+        return stored
+    policy_file = Path(out) / "runs" / run_id / "policy.npz"
+    digest = file_sha256(policy_file)
+    policy = load_policy(policy_file)
+    result = evaluate(policy.greedy_controller(), policy_spec(policy), settings)
+    result |= {"run_id": run_id, "policy_sha256": digest, "metawalker": __version__}
+    write_json_atomic(candidate_path(out, run_id), result)
+    return result
+
+
+def success_of(result: dict[str, Any], name: str) -> dict[str, Any] | None:
+    """The row of condition ``name`` in an evaluation, or ``None``."""
+    return next((r for r in result["conditions"] if r["condition"] == name), None)
+
+
+__all__ = [
+    "DEFAULT_EPISODES",
+    "TransferSettings",
+    "cached_candidate",
+    "evaluate",
+    "evaluate_candidate",
+    "evaluate_condition",
+    "policy_spec",
+]
