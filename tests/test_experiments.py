@@ -21,7 +21,7 @@ from metawalker.experiments.config import load_experiment
 from metawalker.experiments.plan import PAPER_EXPERIMENTS, packaged_configs, plan, tasks_for
 from metawalker.experiments.sweep import run_sweep
 from metawalker.io.store import ResultsStore
-from metawalker.pipeline import paper_paths, run_experiments
+from metawalker.pipeline import paper_paths, pending_candidates, run_experiments
 from metawalker.report import analysis
 
 
@@ -293,6 +293,7 @@ def test_reproduce_smoke_writes_every_table_and_plot(tmp_path: Path) -> None:
         "eval_floors": 2,
         "slopes_deg": [2.0],
         "problems": ["walk"],
+        "transfer_episodes": 2,
     }
     outcome, report = run_experiments(
         paper_paths(), "quick", tmp_path, LocalBackend(2), progress=False, overrides=overrides
@@ -307,6 +308,7 @@ def test_reproduce_smoke_writes_every_table_and_plot(tmp_path: Path) -> None:
         "## convergence",
         "### Learning speed",
         "### Ranking",
+        "### Download candidates",
         "| walk |",
         "Configuration and software",
     ):
@@ -324,6 +326,12 @@ def test_reproduce_smoke_writes_every_table_and_plot(tmp_path: Path) -> None:
     assert list((tmp_path / "best" / "walk").glob("rank1-seed31.npz"))
     results = json.loads((report.parent / "results.json").read_text())
     assert results["table2"]["walk"]["converged"] == 1
+    # The download candidate was tested under the mix once, and the result is kept.
+    (candidate,) = results["download_candidates"]["walk"]["rows"]
+    assert candidate["download_rank"] == 1 and candidate["mix_episodes"] == 2
+    assert (tmp_path / "transfer" / f"{candidate['run_id']}.json").is_file()
+    assert (tmp_path / "best" / "walk" / "download_candidates.json").is_file()
+    assert pending_candidates(tmp_path) == []
 
 
 def test_compare_smoke_writes_its_table(tmp_path: Path) -> None:

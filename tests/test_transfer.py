@@ -253,3 +253,34 @@ def test_every_condition_is_named_in_the_help() -> None:
     help_text = next(a.help for a in transfer._actions if a.dest == "conditions")
     for name in CONDITIONS:
         assert name in help_text
+
+
+# --------------------------------------------------------------------------- download candidates
+def _evaluation(successes: int, episodes: int = 10) -> dict:
+    mix = {
+        "condition": "mix",
+        "episodes": episodes,
+        "successes": successes,
+        "success_rate": successes / episodes,
+        "speed_mps": 0.5,
+        "cost_of_transport": 0.1,
+    }
+    return {"conditions": [{"condition": "nominal", "episodes": 1, "successes": 1}, mix]}
+
+
+def test_download_order_ranks_by_success_under_the_mix_and_compares_the_rankings() -> None:
+    from metawalker.report.analysis import download_order
+
+    ranked = [{"run_id": f"r{i}", "seed": i, "rank": i, "speed": 0.5, "cot": 0.1} for i in (1, 2, 3)]
+    order = download_order(ranked, [_evaluation(3), _evaluation(9), _evaluation(3)])
+    assert [r["run_id"] for r in order["rows"]] == ["r2", "r1", "r3"]  # ties keep the nominal order
+    assert [r["download_rank"] for r in order["rows"]] == [1, 2, 3]
+    assert order["nominal_first_is_best"] is False
+    assert order["kendall_tau"] == pytest.approx(kendall_tau([-1, -2, -3], [0.3, 0.9, 0.3]))
+    low, high, n = order["rows"][0]["mix_success_ci"]
+    assert low < 0.9 < high and n == 10
+    same = download_order(ranked, [_evaluation(9), _evaluation(5), _evaluation(1)])
+    assert same["kendall_tau"] == 1.0 and same["nominal_first_is_best"] is True
+    partial = download_order(ranked, [_evaluation(9), None, _evaluation(1)])
+    assert not partial["complete"] and partial["kendall_tau"] is None
+    assert [r["download_rank"] for r in partial["rows"]] == [None, None, None]

@@ -761,10 +761,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from metawalker.report.build import build_report
+    from metawalker.pipeline import write_report
 
     try:
-        path = build_report(args.results)
+        path = write_report(args.results, progress=True)
     except FileNotFoundError as exc:
         raise UsageError(f"metawalker report: {exc}") from None
     print(f"report: {path}")
@@ -993,7 +993,9 @@ def build_parser() -> argparse.ArgumentParser:
     sweep_args(cp, overrides=False)
     cp.set_defaults(func=cmd_compare)
 
-    rpt = sub.add_parser("report", help="(re)write the report of a results folder")
+    rpt = sub.add_parser(
+        "report", help="(re)write the report of a results folder (testing new download candidates first)"
+    )
     rpt.add_argument("results", metavar="DIR", help="a folder written by reproduce or sweep")
     rpt.set_defaults(func=cmd_report)
 

@@ -1,20 +1,36 @@
 """Whole jobs: plan and sweep experiments, then write their report.
 
 The one room that drives both ``experiments`` (running) and ``report``
-(reading what was run), so neither imports the other's way round.
+(reading what was run), so neither imports the other's way round. Between
+the two it evaluates the download candidates (the best walkers of each
+ranking, under the transfer mix), which needs both: the ranking to choose
+them, the simulation to test them.
 """
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
-from metawalker.experiments.backends import Backend
+from metawalker.experiments.backends import Backend, die_with_parent
 from metawalker.experiments.compare import compare_manifest, compare_tasks
+from metawalker.experiments.config import REPORT_SECTIONS
 from metawalker.experiments.plan import PAPER_EXPERIMENTS, packaged_configs, plan, write_manifest
 from metawalker.experiments.sweep import SweepOutcome, run_sweep
-from metawalker.io.store import claim_folder, folder_lock
-from metawalker.report.build import build_report
+from metawalker.experiments.transfer import (
+    TransferSettings,
+    cached_candidate,
+    candidate_settings,
+    evaluate_candidate,
+)
+from metawalker.io.files import read_json
+from metawalker.io.store import ResultsStore, claim_folder, folder_lock
+from metawalker.report import analysis
+from metawalker.report.build import build_report, check_runs
 from metawalker.report.compare import write_compare_report
 
 
@@ -60,7 +76,80 @@ def _experiments_locked(
                 "workers": getattr(backend, "workers", None),
             }
         write_manifest(out, manifest, sweep=record)
-    return outcome, build_report(out)
+    return outcome, write_report(out, workers=getattr(backend, "workers", None) or 1, progress=progress)
+
+
+def pending_candidates(out: Path) -> list[tuple[str, TransferSettings]]:
+    """The download candidates of a results folder whose transfer evaluation is missing or stale."""
+    manifest = read_json(out / "manifest.json")
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("experiments"), list):
+        return []  # build_report says what is wrong with it
+    corrupt = check_runs(ResultsStore(out))
+    jobs: dict[str, TransferSettings] = {}
+    for exp in manifest["experiments"]:
+        if "ranking" not in (exp.get("sections") or REPORT_SECTIONS.get(exp.get("kind", ""), ())):
+            continue
+        top, settings = candidate_settings(exp.get("experiment", {}))
+        runs = analysis.load_runs(out, [r for r in exp["run_ids"] if r not in corrupt])
+        for ranked in analysis.candidates(runs, top).values():
+            for row in ranked:
+                if cached_candidate(out, row["run_id"], settings) is None:
+                    jobs[row["run_id"]] = settings
+    return list(jobs.items())
+
+
+def _evaluate(out: Path, run_id: str, settings: TransferSettings) -> str:
+    evaluate_candidate(out, run_id, settings)
+    return run_id
+
+
+def evaluate_candidates(out: Path, *, workers: int = 1, progress: bool = False) -> list[str]:
+    """Evaluate the pending download candidates (kept in ``OUT/transfer/``), ``workers`` at a time.
+
+    Returns the candidates that could not be evaluated (a warning on stderr names each);
+    the report shows them as not evaluated.
+    """
+    from tqdm import tqdm
+
+    jobs = pending_candidates(out)
+    failed: list[str] = []
+    if not jobs:
+        return failed
+    bar = tqdm(total=len(jobs), unit="walker", desc="download candidates", disable=not progress)
+
+    def fail(run_id: str, exc: BaseException) -> None:
+        failed.append(run_id)
+        print(f"warning: download candidate {run_id} not evaluated: {exc}", file=sys.stderr)
+
+    if workers <= 1 or len(jobs) == 1:
+        for run_id, settings in jobs:
+            try:
+                _evaluate(out, run_id, settings)
+            except Exception as exc:
+                fail(run_id, exc)
+            bar.update(1)
+    else:
+        context = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+        with ProcessPoolExecutor(
+            min(workers, len(jobs)), mp_context=context, initializer=die_with_parent, initargs=(os.getpid(),)
+        ) as pool:
+            futures = {pool.submit(_evaluate, out, run_id, settings): run_id for run_id, settings in jobs}
+            for future in as_completed(futures):
+                try:
+                    future.result()
+                except Exception as exc:
+                    fail(futures[future], exc)
+                bar.update(1)
+    bar.close()
+    return failed
+
+
+def write_report(out: str | Path, *, workers: int = 1, progress: bool = False) -> Path:
+    """Evaluate the pending download candidates, then (re)write the report of ``out``."""
+    out = Path(out)
+    if (out / "manifest.json").is_file():
+        evaluate_candidates(out, workers=workers, progress=progress)
+    return build_report(out)
 
 
 def paper_paths(config_dir: Path | None = None) -> list[Path]:

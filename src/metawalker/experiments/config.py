@@ -17,6 +17,12 @@ An experiment file has one ``[experiment]`` table and optional ``[run]``,
     seeds = 4
     minutes = 30.0
 
+A ``learning`` experiment whose report has a ``ranking`` section also says
+how its download candidates are chosen: ``transfer_top`` walkers per problem
+(the best on the nominal ranking; 0: no such table) are tested on
+``transfer_episodes`` robots drawn from the transfer mix, seeded by
+``transfer_seed``.
+
 Kind-specific keys: ``robustness`` takes ``heights_cm`` (list), ``eval_floors``
 (floors each learned walker and the PD controller are tested on) and
 ``eval_seed``; ``ramp`` takes ``slopes_deg``, ``flat_minutes`` and
@@ -42,6 +48,10 @@ MAX_SEEDS = 1000
 """The most seeds of one experiment (the paper uses 50; each is a learning run)."""
 MAX_EVAL_FLOORS = 10_000
 """The most evaluation floors of a robustness experiment."""
+MAX_TRANSFER_TOP = 100
+"""The most download candidates per problem."""
+MAX_TRANSFER_EPISODES = 10_000
+"""The most transfer episodes per download candidate."""
 
 KINDS = ("learning", "robustness", "ramp")
 
@@ -78,6 +88,13 @@ class Experiment:
         ``curves``, ``performance`` (Table II), ``learning_speed``, ``ranking``,
         ``long_runs``; default the first four); robustness and ramp experiments
         have their own section.
+    :param transfer_top: ``ranking``: walkers per problem, best first on the nominal
+        ranking, tested under the transfer mix for the download candidates table
+        (0: no table). 3 by default: the quick reproduction's table costs about a
+        minute on 2 cores.
+    :param transfer_episodes: ``ranking``: mix episodes per candidate (default 20).
+    :param transfer_seed: ``ranking``: seed of the candidates' drawn robots (the same
+        robots for every candidate).
     """
 
     name: str
@@ -94,6 +111,9 @@ class Experiment:
     flat_minutes: float = 30.0
     ramp_start_m: float = 2.0
     report: tuple[str, ...] = ()
+    transfer_top: int = 3
+    transfer_episodes: int = 20
+    transfer_seed: int = 0
 
     def __post_init__(self) -> None:
         if not self.name or not all(c.isalnum() or c in "-_" for c in self.name):
@@ -124,6 +144,14 @@ class Experiment:
                     f"report[{i}]",
                     f"a {self.kind} experiment's sections are {', '.join(allowed)}; got {section!r}",
                 )
+        if not 0 <= self.transfer_top <= MAX_TRANSFER_TOP:
+            raise FieldError("transfer_top", f"must be in [0, {MAX_TRANSFER_TOP}], got {self.transfer_top}")
+        if not 1 <= self.transfer_episodes <= MAX_TRANSFER_EPISODES:
+            raise FieldError(
+                "transfer_episodes", f"must be in [1, {MAX_TRANSFER_EPISODES}], got {self.transfer_episodes}"
+            )
+        if not 0 <= self.transfer_seed <= MAX_SEED:
+            raise FieldError("transfer_seed", f"must be in [0, 2^63 - 1], got {self.transfer_seed}")
         if self.kind == "robustness":
             if not self.heights_cm:
                 raise FieldError("heights_cm", "a robustness experiment needs tile heights")

@@ -32,6 +32,7 @@ import numpy as np
 
 from metawalker import __version__
 from metawalker.configtools import FieldError, to_dict
+from metawalker.experiments.config import Experiment
 from metawalker.io.files import read_json, write_json_atomic
 from metawalker.io.policyfile import Policy, load_policy
 from metawalker.task.episode import Controller
@@ -44,6 +45,8 @@ MAX_EPISODES = 100_000
 """The most episodes per condition."""
 TRANSFER_FOLDER = "transfer"
 """Where a results folder keeps its candidates' transfer evaluations."""
+CANDIDATE_CONDITIONS = ("nominal", "mix")
+"""What a download candidate is evaluated under."""
 
 
 @dataclass(frozen=True)
@@ -204,15 +207,31 @@ def evaluate_candidate(out: Path, run_id: str, settings: TransferSettings) -> di
     return result
 
 
+def candidate_settings(experiment: dict[str, Any]) -> tuple[int, TransferSettings]:
+    """Download candidates per problem and their settings, from a manifest's ``experiment`` entry.
+
+    Keys an older manifest lacks take :class:`~metawalker.experiments.config.Experiment`'s defaults.
+    """
+    top = int(experiment.get("transfer_top", Experiment.transfer_top))
+    settings = TransferSettings(
+        episodes=int(experiment.get("transfer_episodes", Experiment.transfer_episodes)),
+        seed=int(experiment.get("transfer_seed", Experiment.transfer_seed)),
+        conditions=CANDIDATE_CONDITIONS,
+    )
+    return top, settings
+
+
 def success_of(result: dict[str, Any], name: str) -> dict[str, Any] | None:
     """The row of condition ``name`` in an evaluation, or ``None``."""
     return next((r for r in result["conditions"] if r["condition"] == name), None)
 
 
 __all__ = [
+    "CANDIDATE_CONDITIONS",
     "DEFAULT_EPISODES",
     "TransferSettings",
     "cached_candidate",
+    "candidate_settings",
     "evaluate",
     "evaluate_candidate",
     "evaluate_condition",

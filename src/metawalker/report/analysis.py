@@ -11,6 +11,9 @@ Definitions *[choice]* (documented in ``docs/experiments.md``):
   run with 16 footsteps; a run that never walks is a failure.
 * A controller **copes** with a floor height when it walks 16 footsteps on at
   least half of the evaluation floors.
+* The **download candidates** of a problem are its best ``transfer_top``
+  converged walkers on the nominal ranking, reordered by their success under
+  the transfer mix (ties keep the nominal order).
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from metawalker.io.files import read_json
-from metawalker.report.stats import Interval, bootstrap_interval, wilson_interval
+from metawalker.report.stats import Interval, bootstrap_interval, kendall_tau, wilson_interval
 
 FULL_FOOTSTEPS = 16
 STEADY_FRACTION = 0.25
@@ -244,6 +247,57 @@ def ranking(runs: list[Run]) -> list[dict[str, Any]]:
         row["rank"] = i
         row["objective"] = key
     return rows
+
+
+def candidates(runs: list[Run], top: int) -> dict[str, list[dict[str, Any]]]:
+    """The best ``top`` converged walkers of each problem on the nominal ranking."""
+    groups: dict[str, list[Run]] = {}
+    for r in runs:
+        groups.setdefault(r.problem, []).append(r)
+    return {p: ranking(group)[:top] for p, group in groups.items() if top > 0}
+
+
+def download_order(ranked: list[dict[str, Any]], evaluations: list[dict[str, Any] | None]) -> dict[str, Any]:
+    """Candidates (nominal ranking rows) reordered by success under the mix (``evaluations``, same order).
+
+    Returns the rows (``download_rank``, ``nominal_rank``, the mix's successes, rate and
+    Wilson interval, speed and CoT of the successes), Kendall's tau-b between the nominal
+    order and the mix success, and whether the nominal first is also first (``None``
+    when a candidate has no evaluation).
+    """
+    rows = []
+    for r, ev in zip(ranked, evaluations, strict=True):
+        mix = None if ev is None else next((c for c in ev["conditions"] if c["condition"] == "mix"), None)
+        row = {
+            "run_id": r["run_id"],
+            "seed": r["seed"],
+            "nominal_rank": r["rank"],
+            "speed": r["speed"],
+            "cot": r["cot"],
+        }
+        if mix is not None:
+            ci = wilson_interval(mix["successes"], mix["episodes"])
+            row |= {
+                "mix_successes": mix["successes"],
+                "mix_episodes": mix["episodes"],
+                "mix_success": mix["success_rate"],
+                "mix_success_ci": _ci(ci),
+                "mix_speed": mix["speed_mps"],
+                "mix_cot": mix["cost_of_transport"],
+            }
+        rows.append(row)
+    complete = all("mix_success" in row for row in rows)
+    if complete:
+        rows.sort(key=lambda row: (-row["mix_success"], row["nominal_rank"]))
+    for i, row in enumerate(rows, 1):
+        row["download_rank"] = i if complete else None
+    tau = first_agrees = None
+    if complete and len(rows) >= 2:
+        tau = kendall_tau([-row["nominal_rank"] for row in rows], [row["mix_success"] for row in rows])
+        best = max(row["mix_success"] for row in rows)
+        first = next(row for row in rows if row["nominal_rank"] == 1)
+        first_agrees = first["mix_success"] == best
+    return {"rows": rows, "complete": complete, "kendall_tau": tau, "nominal_first_is_best": first_agrees}
 
 
 # --------------------------------------------------------------------------- curves

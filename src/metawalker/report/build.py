@@ -22,6 +22,7 @@ import numpy as np
 
 from metawalker import __version__
 from metawalker.experiments.config import REPORT_SECTIONS
+from metawalker.experiments.transfer import cached_candidate, candidate_settings
 from metawalker.io.files import read_json, write_json_atomic, write_text_atomic
 from metawalker.io.store import FolderBusyError, ResultsStore, folder_lock
 from metawalker.report import analysis, paper, plots
@@ -203,7 +204,7 @@ def _learning_speed(rep: _Report, runs: list[analysis.Run]) -> None:
     )
 
 
-def _ranking(rep: _Report, runs: list[analysis.Run]) -> None:
+def _ranking(rep: _Report, runs: list[analysis.Run], exp: dict[str, Any]) -> None:
     best_root = rep.out / "best"
     data = {}
     for problem, group in _by_problem(runs).items():
@@ -243,6 +244,78 @@ def _ranking(rep: _Report, runs: list[analysis.Run]) -> None:
         "(policy files, with `ranking.json`): the candidates to download into the robot. Run one "
         "with `metawalker simulate --controller best/<problem>/rank1-seedN.npz --animate walk.gif`."
     )
+    _download_candidates(rep, runs, exp)
+
+
+def _download_candidates(rep: _Report, runs: list[analysis.Run], exp: dict[str, Any]) -> None:
+    top, settings = candidate_settings(exp.get("experiment", {}))
+    if top == 0:
+        return
+    rep.add("\n### Download candidates\n")
+    rows, data, missing = [], {}, 0
+    for problem, ranked in analysis.candidates(runs, top).items():
+        evaluations = [cached_candidate(rep.out, r["run_id"], settings) for r in ranked]
+        order = analysis.download_order(ranked, evaluations)
+        data[problem] = order
+        missing += sum(ev is None for ev in evaluations)
+        for r in order["rows"]:
+            ci = r.get("mix_success_ci")
+            rows.append(
+                [
+                    paper.PROBLEM_TITLES.get(problem, problem),
+                    _f(r["download_rank"], "d"),
+                    str(r["nominal_rank"]),
+                    str(r["seed"]),
+                    r["run_id"],
+                    f"{r['mix_successes']}/{r['mix_episodes']} {_ci(ci, '.2f')}"
+                    if "mix_success" in r
+                    else "-",
+                    f"{_f(r['speed'])} / {_f(r.get('mix_speed'))}",
+                    f"{_f(r['cot'])} / {_f(r.get('mix_cot'))}",
+                ]
+            )
+        if problem in analysis.OBJECTIVES and order["complete"]:
+            write_json_atomic(rep.out / "best" / problem / "download_candidates.json", order)
+    rep.results["download_candidates"] = data
+    if not rows:
+        rep.add("No converged walkers to test yet.")
+        return
+    rep.add(
+        _table(
+            [
+                "problem",
+                "download rank",
+                "nominal rank",
+                "seed",
+                "run",
+                "walks under the mix [95 %]",
+                "speed [m/s] nominal / mix",
+                "CoT nominal / mix",
+            ],
+            rows,
+        )
+    )
+    ordered = {p: d for p, d in data.items() if d["kendall_tau"] is not None}
+    agree = sum(bool(d["nominal_first_is_best"]) for d in ordered.values())
+    taus = ", ".join(f"{paper.PROBLEM_TITLES.get(p, p)} {d['kendall_tau']:+.2f}" for p, d in ordered.items())
+    text = (
+        f"The best {top} walkers of each problem on the nominal ranking, each run greedily on the same "
+        f"{settings.episodes} robots drawn from the transfer mix (seed {settings.seed}: every perturbation "
+        "of `metawalker transfer` at once, see docs/experiments.md), ranked by how often they walk 16 "
+        "footsteps there; speed and CoT under the mix are the means over the walks that succeeded. "
+    )
+    if ordered:
+        text += (
+            f"The nominal first is also the most likely to walk under the mix in {agree} of {len(ordered)} "
+            f"problems; Kendall's tau-b between the nominal order and the success under the mix: {taus} "
+            f"(+1: the same order, -1: reversed). With {settings.episodes} episodes a success rate is known "
+            "to about +-0.2, so only large differences order the candidates."
+        )
+    elif not missing:
+        text += "With one candidate per problem there are no two rankings to compare."
+    if missing:
+        text += f" {missing} candidate(s) not evaluated yet: `metawalker report DIR` evaluates them."
+    rep.add(text)
 
 
 def _robustness(rep: _Report, runs: list[analysis.Run]) -> None:
@@ -463,7 +536,7 @@ def build_report(out: str | Path) -> Path:
             elif section == "learning_speed":
                 _learning_speed(rep, runs)
             elif section == "ranking":
-                _ranking(rep, runs)
+                _ranking(rep, runs, exp)
             elif section == "long_runs":
                 _convergence(rep, runs)
             elif section == "robustness":
