@@ -547,12 +547,20 @@ def cmd_transfer(args: argparse.Namespace) -> int:
             )
             for row in c["conditions"]:
                 lo, hi = row["success_ci"]
+                what = (
+                    "all of them at once, drawn per episode"
+                    if row["condition"] == "mix"
+                    else row["perturbation"]
+                )
                 lines.append(
                     f"  {row['condition']:<16} {row['successes']:>4}/{row['episodes']:<3} "
                     f"{row['success_rate']:>5.2f}  [{lo:.2f}, {hi:.2f}]   {_fmt(row['speed_mps']):>5}  "
-                    f"{_fmt(row['cost_of_transport']):>5}  {row['perturbation']}"
+                    f"{_fmt(row['cost_of_transport']):>5}  {what}"
                 )
-        lines.append("success: 16 footsteps; speed [m/s] and CoT: means over the successful episodes")
+        lines.append(
+            "success: 16 footsteps (the nominal robot is deterministic: one episode); speed [m/s] and CoT: "
+            "means over the successful episodes"
+        )
         return "\n".join(lines)
 
     _emit(_finite(summary), args.json, human)

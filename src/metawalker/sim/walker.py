@@ -562,8 +562,8 @@ class Walker:
         :attr:`torque_gain`, clipped to the motor's limit; the in-loop PD reads the
         angle between the thighs and its rate with :attr:`pd_sensor_noise` added and the
         angle quantised. With every value at zero, and the gain and noise untouched,
-        the walk is the ideal motor's, bit for bit. Takes effect at the next
-        :meth:`reset` (which starts the motor at rest: 0 N m, empty delay line).
+        the walk is the ideal motor's, bit for bit. The motor starts at rest (0 N m,
+        an empty delay line, gain 1, no noise) now and at every :meth:`reset`.
         ``None`` (the default) runs the ideal motor's loop, which does none of this.
         """
         if actuation is None:

@@ -222,7 +222,7 @@ def physics_steps(delay_ms: tuple[float, float], physics_dt_s: float) -> tuple[i
     return low, high
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class RobotDraw:
     """One episode's robot, drawn from :class:`Perturbations` by :meth:`PerturbedEpisodes.draw`.
 
