@@ -287,7 +287,7 @@ def _scaled(
         f = float(rng.uniform(*p.friction_scale))
         factors["friction"] = f
         changes["contact"] = replace(params.contact, friction=params.contact.friction * f)
-    if len(factors) == 0:
+    if not factors:
         return params
     return params.with_changes(**changes)
 
