@@ -69,28 +69,22 @@ def record(episode: Episode, controller: Controller, initial: InitialCondition =
         walk.ticks.append(w.readings())
         walk.latches.append((w.knee_latched("L"), w.knee_latched("R")))
 
-    def step(tau: float):
-        result = Walker.step_traced(walker, tau, on_physics_step)
-        walk.torques.append(float(walker.data.ctrl[0]))
-        walk.step_ends.append(len(walk.ticks))
-        return result
-
     def on_step(ep: Episode) -> None:
         walk.states.append(ep.walker.obs.copy())
         if ep.last is None:
             walk.start = ep.walker.readings()
             return
+        walk.torques.append(float(walker.data.ctrl[0]))
+        walk.step_ends.append(len(walk.ticks))
         walk.footsteps.append(ep.walker.footsteps)
         walk.work.append(ep.walker.motor_work_j)
         walk.rewards.append(
             ep.scheme.reward(ep.last, walker.control_dt_s, ep.last_work_j) if ep.scheme else 0.0
         )
 
-    walker.step = step  # the episode's step_symmetric calls it: every physics step is seen
-    try:
-        walk.summary = run_episode(episode, controller, initial=initial, on_step=on_step)
-    finally:
-        del walker.step
+    # The same episode, traced: every physics step is seen.
+    traced = Episode(walker, episode.spec, episode.scheme, on_physics_step=on_physics_step)
+    walk.summary = run_episode(traced, controller, initial=initial, on_step=on_step)
     return walk
 
 

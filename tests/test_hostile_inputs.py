@@ -54,6 +54,7 @@ def _error(argv: list[str], capsys) -> tuple[int, str]:
         (["bench", "sim", "--seconds", "1e308"], "--seconds must be in [1, 86400]"),
         (["bench", "sim", "--seconds", "1e-9"], "--seconds must be in [1, 86400]"),
         (["bench", "sim", "--control-hz", "0.001"], "--control-hz must be in [1, 1000]"),
+        (["bench", "learn", "--pairs", "0"], "--pairs must be in [1, 1000]"),
         (["compare", "--algos", "qlambda,qlambda"], "--algos names one twice"),
         (["compare", "--problems", "walk,walk", "--algos", "qlambda"], "--problems names one twice"),
         (["compare", "--algos", ","], "--algos needs at least one name"),

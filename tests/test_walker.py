@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -133,6 +134,46 @@ def test_same_run_twice_is_bit_identical() -> None:
 
 def test_python_fallback_loop_gives_the_same_trajectory() -> None:
     np.testing.assert_array_equal(_trajectory(2.0, compiled=False), _trajectory(2.0))
+
+
+def test_the_loop_clips_and_holds_the_torque_and_reports_the_hip_displacement() -> None:
+    walker = Walker()
+    limit = walker.torque_limit_nm
+    for asked, applied in ((1e3, limit), (-1e3, -limit), (0.25 * limit, 0.25 * limit)):
+        x0 = walker.hip_x_m
+        result = walker.step(asked)
+        assert walker.data.ctrl[0] == applied
+        assert result.hip_dx_m == walker.hip_x_m - x0  # the loop's own subtraction, bit for bit
+
+
+def _torque_walk(compiled: bool) -> np.ndarray:
+    """Rows of (qpos, qvel, hip dx, work) under torques beyond the limit and back, PD off."""
+    walker = Walker()
+    if not compiled:
+        walker._stepper = kernel.make_stepper(walker.model, walker.data, compiled=False)
+    rows = []
+    for k in range(25):
+        result = walker.step(12.0 * np.sin(0.7 * k))
+        rows.append(np.concatenate([walker.data.qpos, walker.data.qvel, [result.hip_dx_m, result.work_j]]))
+        if result.status != SimStatus.RUNNING:
+            break
+    return np.array(rows)
+
+
+def test_python_fallback_loop_applies_torques_like_the_compiled_one() -> None:
+    np.testing.assert_array_equal(_torque_walk(compiled=False), _torque_walk(compiled=True))
+
+
+def test_deepest_contact_is_numpys_minimum_and_inf_without_contacts() -> None:
+    for dist in ([0.01, -0.04, 0.0], [-0.5, np.nan], [np.nan, -0.5], [0.002]):
+        a = np.array(dist)
+        assert np.array_equal(kernel.deepest_contact_m(a), a.min(), equal_nan=True)
+    assert kernel.deepest_contact_m(np.zeros(0)) == np.inf
+    walker = Walker()
+    for _ in range(3):
+        walker.step(0.0)
+    dist = walker.data.contact.dist  # a strided view into MuJoCo's contacts
+    assert walker.data.ncon >= 1 and kernel.deepest_contact_m(dist) == dist.min()
 
 
 def test_control_step_must_be_a_whole_number_of_physics_steps() -> None:
@@ -307,3 +348,47 @@ def test_a_traced_step_is_the_same_step_physics_step_by_physics_step(in_loop: bo
     assert a.footsteps == b.footsteps >= 1 and a.motor_work_j == b.motor_work_j
     assert len(times) == 40 * a.n_substeps
     assert np.allclose(np.diff(times), a.physics.physics_dt_s)
+
+
+@pytest.mark.parametrize("terrain", ["flat", "tiles:2:5", "ramp:3", "ramp:-3"])
+def test_no_contact_is_deeper_than_the_lowest_sphere_below_the_floor_top(terrain: str) -> None:
+    # The Walker reads MuJoCo's contact list for a blow-up's penetration only when this
+    # bound says a contact could be that deep: it must hold for every contact.
+    walker = Walker(terrain=parse_terrain(terrain))
+    d = walker.data
+    checked = 0
+
+    def bound_holds() -> None:
+        nonlocal checked
+        lowest = kernel.lowest_point_m(d.geom_xpos, walker._lay, walker._cfg)
+        if d.ncon:
+            assert d.contact.dist.min() >= lowest - walker.floor_top_m - 1e-9
+            checked += 1
+
+    for depth_m in (0.0, 0.01, 0.035, 0.05):  # the robot pushed into the floor
+        walker.reset()
+        d.qpos[walker.qpos_address("root_z")] -= depth_m
+        mujoco.mj_forward(walker.model, d)
+        bound_holds()
+    if terrain.startswith("ramp"):  # start on the ramp itself
+        walker.reset()
+        d.qpos[walker.qpos_address("root_x")] += 3.0
+        d.qpos[walker.qpos_address("root_z")] += walker.floor_height_at(3.0) - 0.02
+        mujoco.mj_forward(walker.model, d)
+        bound_holds()
+    walker.reset()
+    controller = PDController()
+    walker.set_pd(controller.gains, controller.rate_hz)
+    for _ in range(250):
+        if walker.step(0.0).status != SimStatus.RUNNING:
+            break
+        bound_holds()
+    assert checked > 50
+
+
+def test_a_foot_deep_in_the_floor_is_a_blow_up() -> None:
+    walker = Walker()
+    walker.data.qpos[walker.qpos_address("root_z")] -= 0.05
+    mujoco.mj_forward(walker.model, walker.data)
+    assert walker.data.contact.dist.min() < -0.03
+    assert walker.step(0.0).status == SimStatus.BLEW_UP

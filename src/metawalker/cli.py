@@ -1012,7 +1012,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     if args.what == "learn":
         seconds = args.seconds if args.seconds is not None else 600.0
-        result = benchmarks.bench_learn(seconds=seconds, **_hz(args))
+        result = benchmarks.bench_learn(seconds=seconds, pairs=args.pairs, **_hz(args))
         _emit(result, args.json, benchmarks.describe_learn)
     else:
         seconds = args.seconds if args.seconds is not None else 20.0
@@ -1278,6 +1278,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulated seconds measured (default: sim 20, learn 600)",
     )
     b.add_argument("--control-hz", type=_positive_float("--control-hz", 1000.0, MIN_CONTROL_HZ), default=None)
+    b.add_argument(
+        "--pairs",
+        type=_int_at_least("--pairs", 1, 1000),
+        default=21,
+        help="learn: interleaved blocks of the learning loop and of raw mj_step (default 21)",
+    )
     b.add_argument("--out", default=None, help="also write the JSON result to this file")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(func=cmd_bench)

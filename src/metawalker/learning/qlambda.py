@@ -61,6 +61,7 @@ class StepMode(enum.IntEnum):
 
 
 _CONTINUE, _TERMINAL, _TRUNCATED = int(StepMode.CONTINUE), int(StepMode.TERMINAL), int(StepMode.TRUNCATED)
+_BEGIN = int(StepMode.BEGIN)
 
 
 @dataclass(frozen=True)
@@ -415,19 +416,14 @@ class QLambdaAgent:
         self._ist = np.zeros(I_SIZE, dtype=np.int64)
         self._rand = self._rng.random(RAND_BLOCK)
         self._coder_args = coder.kernel_args()
-        self._fixed = (params.alpha, params.gamma, params.lam, params.trace_threshold, *self._coder_args)
-
-    def _call(self, state: np.ndarray, reward: float, epsilon: float, mode: StepMode) -> int:
-        if self._ist[I_RAND] + 2 > RAND_BLOCK:
-            self._rand = self._rng.random(RAND_BLOCK)
-            self._ist[I_RAND] = 0
-        return self._step_kernel(
-            self.weights,
-            state,
-            reward,
-            epsilon,
-            int(mode),
-            *self._fixed,
+        # The kernel's arguments after (weights, state, reward, epsilon, mode), built once:
+        # the parameters, the tile coder and the scratch arrays (all updated in place).
+        self._step_args = (
+            params.alpha,
+            params.gamma,
+            params.lam,
+            params.trace_threshold,
+            *self._coder_args,
             self._feats,
             self._sa,
             self._q,
@@ -438,18 +434,25 @@ class QLambdaAgent:
             self._ist,
         )
 
+    def _call(self, state: np.ndarray, reward: float, epsilon: float, mode: int) -> int:
+        """One call of the kernel; ``mode`` is a :class:`StepMode` as a plain int."""
+        if self._ist[I_RAND] + 2 > RAND_BLOCK:
+            self._rng.random(out=self._rand)  # the next block of random numbers, in place
+            self._ist[I_RAND] = 0
+        return self._step_kernel(self.weights, state, reward, epsilon, mode, *self._step_args)
+
     def begin(self, state: np.ndarray, epsilon: float) -> int:
         """Start an episode in ``state``: returns the first action index."""
         self._kernels.clear_trace(self._trace_idx, self._slot_of, self._ist)
-        return self._call(state, 0.0, epsilon, StepMode.BEGIN)
+        return self._call(state, 0.0, epsilon, _BEGIN)
 
     def step(self, reward: float, state: np.ndarray, epsilon: float) -> int:
         """Learn from (s, a, reward, state) and return the next action index."""
-        return self._call(state, reward, epsilon, StepMode.CONTINUE)
+        return self._call(state, reward, epsilon, _CONTINUE)
 
     def end(self, reward: float, state: np.ndarray, terminal: bool) -> None:
         """Learn from the episode's last transition; ``terminal`` False bootstraps."""
-        self._call(state, reward, 0.0, StepMode.TERMINAL if terminal else StepMode.TRUNCATED)
+        self._call(state, reward, 0.0, _TERMINAL if terminal else _TRUNCATED)
 
     def abort(self) -> None:
         """End an episode without learning from its last transition."""
@@ -544,7 +547,7 @@ class LearningController:
         self._dt = control_dt_s
         self._eps0 = agent.params.epsilon
         self._decay = agent.params.epsilon_decay_per_s
-        self._torques = agent.torques
+        self._torques = agent.torques.tolist()  # Python floats: no NumPy scalar per step
         self._steps = 0
         self._action = 0
 

@@ -27,9 +27,10 @@ logic, one physics step per call of the first loop, so with none of these
 it gives the same trajectory bit for bit; the Walker uses it only when asked
 (``Walker.set_actuation``), and the default loop is untouched.
 
-The loop is compiled with Numba and calls MuJoCo's C ``mj_step`` directly
-through ``ctypes``, so the only per-physics-step cost beyond MuJoCo itself is a
-few dozen floating-point operations. Where the MuJoCo shared library cannot be
+The loop is compiled with Numba and calls MuJoCo's C ``mj_step`` directly at
+its address in the shared library (found through ``ctypes`` once, passed as an
+integer, so a call converts no ``ctypes`` object), so the only per-physics-step
+cost beyond MuJoCo itself is a few dozen floating-point operations. Where the MuJoCo shared library cannot be
 loaded, the same code runs as plain Python around ``mujoco.mj_step`` (correct,
 but several times slower); :data:`COMPILED` says which is in use.
 """
@@ -47,6 +48,9 @@ import numpy as np
 
 try:
     import numba
+    from llvmlite import ir
+    from numba import types
+    from numba.extending import intrinsic, overload
 except ImportError:  # pragma: no cover - numba is a dependency; kept for robustness
     numba = None
 
@@ -83,7 +87,9 @@ L_HEEL, L_TOE = 18, 20  # sensordata addresses of the foot switches, left then r
 L_FALL_FIRST, L_FALL_COUNT = 22, 23  # first fall-detector sensor address, and their number
 L_LATCH = 24  # equality ids of the knee latches, left then right
 L_FOOT = 26  # body ids of the feet, left then right
-L_SIZE = 28
+L_COLLIDER = 28  # geom ids of the spheres that touch the floor: feet, then fall detectors
+N_COLLIDERS = len(FOOT_SENSORS) + len(FALL_DETECTORS)
+L_SIZE = L_COLLIDER + N_COLLIDERS
 
 # Persistent state (float64 array), reset at every episode start: the robot's logic
 # (``KS_*`` of metawalker.robot.logic, slots 0 .. KS_LOGIC_SIZE - 1), then the simulator's.
@@ -102,7 +108,9 @@ CFG_PD_KP = LC_SIZE + 4  # PD gain on the swing thigh's lead over the stance thi
 CFG_PD_KD = LC_SIZE + 5  # PD gain on its rate (N m s/rad)
 CFG_PD_REF = LC_SIZE + 6  # PD reference lead (rad)
 CFG_TORQUE_LIMIT = LC_SIZE + 7  # motor torque limit (N m)
-CFG_SIZE = LC_SIZE + 8
+CFG_TORQUE_COMMAND = LC_SIZE + 8  # the controller's motor torque (N m); clipped and held while the PD is off
+CFG_COLLIDER_R = LC_SIZE + 9  # radii of the L_COLLIDER spheres (m), in that order
+CFG_SIZE = CFG_COLLIDER_R + N_COLLIDERS
 
 # Actuation state (float64 array) of the second loop; see make_actuated_stepper.
 ACT_COMMAND = 0  # the controller's motor torque for this control step (N m), or the PD's latest
@@ -118,7 +126,9 @@ ACT_SIZE = 8
 # Per-call output (float64 array): the robot's measures (``OUT_*`` of metawalker.robot.logic),
 # then what the physics says.
 OUT_STATUS = OUT_LOGIC_SIZE  # a SimStatus
-OUT_SIZE = OUT_LOGIC_SIZE + 1
+OUT_HIP_DX = OUT_LOGIC_SIZE + 1  # forward displacement of the hip in this call (m)
+OUT_LOWEST = OUT_LOGIC_SIZE + 2  # lowest point of any floor-touching sphere in the last step's contacts (m)
+OUT_SIZE = OUT_LOGIC_SIZE + 3
 
 # Stance/swing state written after each call (the learner's 6-D state).
 OBS_SIZE = 6
@@ -142,6 +152,11 @@ def model_layout(model: mujoco.MjModel) -> np.ndarray:
         lay[L_TOE + s] = model.sensor(f"toe_{side}").adr[0]
         lay[L_LATCH + s] = model.equality(f"latch_{side}").id
         lay[L_FOOT + s] = model.body(f"foot_{side}").id
+    for k, name in enumerate((*FOOT_SENSORS, *FALL_DETECTORS)):
+        geom = model.geom(name)
+        if geom.type[0] != mujoco.mjtGeom.mjGEOM_SPHERE:
+            raise ValueError(f"geom {name} must be a sphere")
+        lay[L_COLLIDER + k] = geom.id
     fall = [int(model.sensor(name).adr[0]) for name in FALL_DETECTORS]
     if fall != list(range(fall[0], fall[0] + len(fall))):
         raise ValueError("the fall detector sensors must be consecutive in sensordata")
@@ -166,7 +181,8 @@ if numba is not None:
     drop_stale_cache(__file__, [logic.__file__])
 
 
-def _load_mj_step() -> Callable | None:
+def _load_mj_step() -> int | None:
+    """The address of ``mj_step`` in MuJoCo's shared library, or ``None``."""
     if numba is None:
         return None
     libdir = os.path.dirname(mujoco.__file__)
@@ -181,10 +197,38 @@ def _load_mj_step() -> Callable | None:
             fn = lib.mj_step
         except (OSError, AttributeError):
             continue
-        fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-        fn.restype = None
-        return fn
+        return ctypes.cast(fn, ctypes.c_void_p).value
     return None
+
+
+def _mj_step(step_fn, model_ptr, data_ptr):
+    """One MuJoCo step. Compiled, ``step_fn`` is the address of C ``mj_step``; in the
+    Python fallback it is a callable taking the two (unused) pointers."""
+    step_fn(model_ptr, data_ptr)
+
+
+if numba is not None:
+
+    @intrinsic
+    def _call_at(typingctx, address, model_ptr, data_ptr):
+        """Call the C function ``void f(const mjModel*, mjData*)`` at ``address``."""
+        sig = types.void(types.intp, types.intp, types.intp)
+
+        def codegen(context, builder, signature, args):
+            fn_address, m, d = args
+            ptr = ir.IntType(8).as_pointer()
+            fn_type = ir.FunctionType(ir.VoidType(), [ptr, ptr])
+            fn = builder.inttoptr(fn_address, fn_type.as_pointer())
+            builder.call(fn, [builder.inttoptr(m, ptr), builder.inttoptr(d, ptr)])
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    @overload(_mj_step)
+    def _mj_step_compiled(step_fn, model_ptr, data_ptr):
+        if isinstance(step_fn, types.Integer):
+            return lambda step_fn, model_ptr, data_ptr: _call_at(step_fn, model_ptr, data_ptr)
+        return None
 
 
 @_jit
@@ -237,6 +281,7 @@ def _control_step(
     sensordata,
     eq_active,
     ctrl,
+    geom_xpos,
     lay,
     ks,
     cfg,
@@ -256,8 +301,15 @@ def _control_step(
     )
     latch_l, latch_r = lay[L_LATCH], lay[L_LATCH + 1]
     first_fall = lay[L_FALL_FIRST]
+    x_start = qpos[lay[L_QX]]
     for i in range(OUT_SIZE):
         out[i] = 0.0
+    if pd_every == 0:
+        # The controller's torque, clipped to the motor's limit, held for the whole call.
+        limit = cfg[CFG_TORQUE_LIMIT]
+        command = cfg[CFG_TORQUE_COMMAND]
+        cfg[CFG_TORQUE] = limit if command > limit else (-limit if command < -limit else command)
+        ctrl[0] = cfg[CFG_TORQUE]
     status = _RUNNING
     for _ in range(n_substeps):
         if pd_every > 0:
@@ -271,7 +323,7 @@ def _control_step(
         # (MuJoCo computes them before integrating): the step length's instant.
         prev_body, prev_hip_l, prev_hip_r = qpos[q_pitch], qpos[q_hip_l], qpos[q_hip_r]
         prev_knee_l, prev_knee_r = qpos[q_knee_l], qpos[q_knee_r]
-        step_fn(model_ptr, data_ptr)
+        _mj_step(step_fn, model_ptr, data_ptr)
         # Numerical blow-up: non-finite or runaway velocities.
         for j in range(nv):
             v = qvel[j]
@@ -315,8 +367,26 @@ def _control_step(
             break
     ks[KS_STATUS] = status
     out[OUT_STATUS] = status
+    out[OUT_HIP_DX] = qpos[lay[L_QX]] - x_start
+    out[OUT_LOWEST] = _lowest_point(geom_xpos, lay, cfg)
     _write_obs(qpos, qvel, lay, int(ks[KS_STANCE]), obs)
     return status
+
+
+@_jit
+def _lowest_point(geom_xpos, lay, cfg):
+    """The lowest point (m) of the floor-touching spheres where MuJoCo last found contacts.
+
+    No contact of a sphere whose lowest point is at ``z`` with a floor whose highest
+    point is ``top`` is deeper than ``top - z``: the Walker reads MuJoCo's contact
+    list only when this could be a blow-up's penetration.
+    """
+    lowest = np.inf
+    for k in range(N_COLLIDERS):
+        z = geom_xpos[lay[L_COLLIDER + k], 2] - cfg[CFG_COLLIDER_R + k]
+        if not (z >= lowest):
+            lowest = z
+    return lowest
 
 
 @_jit
@@ -371,6 +441,7 @@ def _actuated_step(
     sensordata,
     eq_active,
     ctrl,
+    geom_xpos,
     lay,
     ks,
     cfg,
@@ -384,29 +455,39 @@ def _actuated_step(
     # The PD is sampled here, on the readings; the inner loop applies the torque it is given.
     pd_every = int(cfg[CFG_PD_EVERY])
     cfg[CFG_PD_EVERY] = 0.0
+    x_start = qpos[lay[L_QX]]
     for i in range(OUT_SIZE):
         out[i] = 0.0
     status = _RUNNING
     for _ in range(n_substeps):
-        torque = _actuated_torque(qpos, qvel, lay, ks, cfg, act, line, noise, pd_every)
-        cfg[CFG_TORQUE] = torque
-        ctrl[0] = torque
-        views = (qpos, qvel, sensordata, eq_active, ctrl)
+        # Within the motor's limit already: the inner loop's clip leaves it as it is.
+        cfg[CFG_TORQUE_COMMAND] = _actuated_torque(qpos, qvel, lay, ks, cfg, act, line, noise, pd_every)
+        views = (qpos, qvel, sensordata, eq_active, ctrl, geom_xpos)
         status = _control_step(step_fn, model_ptr, data_ptr, 1, *views, lay, ks, cfg, part, obs)
-        for i in range(OUT_SIZE):
+        for i in range(OUT_LOGIC_SIZE):
             out[i] += part[i]
         if status != _RUNNING:
             break
     cfg[CFG_PD_EVERY] = pd_every
     out[OUT_STATUS] = status
+    out[OUT_HIP_DX] = qpos[lay[L_QX]] - x_start
+    out[OUT_LOWEST] = part[OUT_LOWEST]
     return status
 
 
-MJ_STEP = _load_mj_step()
-COMPILED = MJ_STEP is not None
+@_jit
+def _deepest_contact(dist):
+    """The smallest contact distance (m; negative: penetration): NaN if any is NaN, inf without contacts."""
+    return dist.min() if dist.size else np.inf
+
+
+MJ_STEP_ADDRESS = _load_mj_step()
+COMPILED = MJ_STEP_ADDRESS is not None
 """True when the inner loop runs compiled (Numba + MuJoCo's C ``mj_step``)."""
 
 write_obs = _write_obs
+deepest_contact_m = _deepest_contact
+lowest_point_m = _lowest_point
 
 
 def make_stepper(model: mujoco.MjModel, data: mujoco.MjData, compiled: bool = True) -> Callable[..., int]:
@@ -415,10 +496,10 @@ def make_stepper(model: mujoco.MjModel, data: mujoco.MjData, compiled: bool = Tr
     The compiled kernel when available (and ``compiled``), else the identical
     Python loop around ``mujoco.mj_step``.
     """
-    views = (data.qpos, data.qvel, data.sensordata, data.eq_active, data.ctrl)
+    views = (data.qpos, data.qvel, data.sensordata, data.eq_active, data.ctrl, data.geom_xpos)
     if compiled and COMPILED:
         kernel = _control_step
-        fn, mp, dp = MJ_STEP, model._address, data._address
+        fn, mp, dp = MJ_STEP_ADDRESS, model._address, data._address
 
         def stepper(n, lay, ks, cfg, out, obs):
             return kernel(fn, mp, dp, n, *views, lay, ks, cfg, out, obs)
@@ -454,11 +535,11 @@ def make_actuated_stepper(
     ``act[ACT_GAIN]``, clipped, applied, and then the first loop's logic runs for that
     one step. The caller sets ``act[ACT_SUBSTEP] = 0`` at every control step.
     """
-    views = (data.qpos, data.qvel, data.sensordata, data.eq_active, data.ctrl)
+    views = (data.qpos, data.qvel, data.sensordata, data.eq_active, data.ctrl, data.geom_xpos)
     part = np.zeros(OUT_SIZE)
     if compiled and COMPILED:
         kernel = _actuated_step
-        fn, mp, dp = MJ_STEP, model._address, data._address
+        fn, mp, dp = MJ_STEP_ADDRESS, model._address, data._address
 
         def stepper(n, lay, ks, cfg, out, obs):
             return kernel(fn, mp, dp, n, *views, lay, ks, cfg, out, obs, act, line, noise, part)
@@ -467,26 +548,27 @@ def make_actuated_stepper(
 
     inner = make_stepper(model, data, compiled=False)
     torque_of = getattr(_actuated_torque, "py_func", _actuated_torque)
-    ctrl = data.ctrl
+    qpos, qvel = data.qpos, data.qvel
 
     def stepper_py(n, lay, ks, cfg, out, obs):
         # The same loop as _actuated_step, around mujoco.mj_step.
         pd_every = int(cfg[CFG_PD_EVERY])
         cfg[CFG_PD_EVERY] = 0.0
         out[:] = 0.0
+        x_start = qpos[lay[L_QX]]
         status = _RUNNING
         try:
             for _ in range(n):
-                torque = torque_of(data.qpos, data.qvel, lay, ks, cfg, act, line, noise, pd_every)
-                cfg[CFG_TORQUE] = torque
-                ctrl[0] = torque
+                cfg[CFG_TORQUE_COMMAND] = torque_of(qpos, qvel, lay, ks, cfg, act, line, noise, pd_every)
                 status = inner(1, lay, ks, cfg, part, obs)
-                out += part
+                out[:OUT_LOGIC_SIZE] += part[:OUT_LOGIC_SIZE]
                 if status != _RUNNING:
                     break
         finally:
             cfg[CFG_PD_EVERY] = pd_every
         out[OUT_STATUS] = status
+        out[OUT_HIP_DX] = qpos[lay[L_QX]] - x_start
+        out[OUT_LOWEST] = part[OUT_LOWEST]
         return status
 
     return stepper_py
@@ -495,6 +577,8 @@ def make_actuated_stepper(
 __all__ = [
     "COMPILED",
     "SimStatus",
+    "deepest_contact_m",
+    "lowest_point_m",
     "make_actuated_stepper",
     "make_stepper",
     "model_layout",

@@ -44,6 +44,9 @@ Side = Literal["L", "R"]
 MAX_PENETRATION_M = 0.03
 """A foot deeper than this in the floor is a numerical blow-up (m)."""
 
+_RUNNING, _BLEW_UP = int(SimStatus.RUNNING), int(SimStatus.BLEW_UP)
+_STATUS_OF_CODE = {int(status): status for status in SimStatus}
+
 
 @dataclass(frozen=True)
 class InitialCondition:
@@ -227,6 +230,7 @@ class Walker:
             raise ValueError(f"control rate must be a positive number of Hz, got {control_hz!r}")
         self.control_hz = float(control_hz)
         self.control_dt_s = 1.0 / self.control_hz
+        self._half_control_dt_s = 0.5 * self.control_dt_s
         self.n_substeps = steps_per_control(self.control_dt_s, self.physics.physics_dt_s)
         self.torque_limit_nm = (
             params.hip_torque_limit_nm if hip_torque_limit_nm is None else hip_torque_limit_nm
@@ -245,6 +249,11 @@ class Walker:
         lay = self._lay
         self._q_x, self._q_z, self._q_pitch = int(lay[K.L_QX]), int(lay[K.L_QZ]), int(lay[K.L_QPITCH])
         self._v_x, self._v_z, self._v_pitch = int(lay[K.L_VX]), int(lay[K.L_VZ]), int(lay[K.L_VPITCH])
+        self._foot_geoms = tuple(
+            tuple(self.model.geom(f"{part}_{side}").id for part in ("heel", "toe")) for side in "LR"
+        )
+        # Views of mjData (valid for the data's lifetime), read at every step.
+        self._qpos, self._qvel = self.data.qpos, self.data.qvel
         self._ks = np.zeros(K.KS_SIZE)
         self._out = np.zeros(K.OUT_SIZE)
         self._obs = np.zeros(K.OBS_SIZE)
@@ -254,6 +263,8 @@ class Walker:
         self._cfg[K.CFG_TOUCH_N] = g.touch_threshold_n
         self._cfg[K.CFG_MAX_SPEED] = g.max_speed
         self._cfg[K.CFG_TORQUE_LIMIT] = self.torque_limit_nm
+        for k in range(K.N_COLLIDERS):
+            self._cfg[K.CFG_COLLIDER_R + k] = self.model.geom_size[lay[K.L_COLLIDER + k], 0]
         self._tile_geoms: np.ndarray | None = None
         if isinstance(self.terrain, TileTerrain):
             self._tile_geoms = np.array(
@@ -261,6 +272,7 @@ class Walker:
             )
             self.set_tile_heights(self.terrain.initial_heights())
         self._ramp_body = self.model.body("ramp").id if isinstance(self.terrain, RampTerrain) else -1
+        self._deep_below_m = self.floor_top_m - MAX_PENETRATION_M
         self._steps = 0
         self._status = SimStatus.RUNNING
         self._start_x = 0.0
@@ -285,6 +297,7 @@ class Walker:
             )
         self.model.geom_pos[self._tile_geoms, 2] = heights - TILE_HALF_DEPTH_M
         self._tile_heights = heights.copy()
+        self._deep_below_m = self.floor_top_m - MAX_PENETRATION_M
 
     @property
     def tile_heights_m(self) -> np.ndarray | None:
@@ -304,6 +317,18 @@ class Walker:
         mocap = self.model.body_mocapid[self._ramp_body]
         self.data.mocap_pos[mocap] = pos
         self.data.mocap_quat[mocap] = quat
+        self._deep_below_m = self.floor_top_m - MAX_PENETRATION_M
+
+    @property
+    def floor_top_m(self) -> float:
+        """Height of the floor's highest point (m): no contact of a sphere whose lowest point
+        is at ``z`` goes deeper into the floor than ``floor_top_m - z``."""
+        terrain = self.terrain
+        if isinstance(terrain, TileTerrain):
+            return float(self._tile_heights.max())
+        if isinstance(terrain, RampTerrain):
+            return max(0.0, terrain.extent_m * math.sin(terrain.slope_rad))
+        return 0.0
 
     def floor_height_at(self, x_m: float) -> float:
         """Height of the floor's top surface at forward position ``x_m`` (m)."""
@@ -333,8 +358,7 @@ class Walker:
         d.eq_active[:] = 1
         mujoco.mj_kinematics(m, d)
         r = self.params.foot.radius_m
-        foot_geoms = [m.geom(f"{part}_{'LR'[stance]}").id for part in ("heel", "toe")]
-        low = min(foot_geoms, key=lambda g: d.geom_xpos[g, 2])
+        low = min(self._foot_geoms[stance], key=lambda g: d.geom_xpos[g, 2])
         cx, cz = d.geom_xpos[low, 0], d.geom_xpos[low, 2] - r
         # Contact point at x = 0, resting on the floor there.
         d.qpos[qx] = -cx
@@ -544,9 +568,9 @@ class Walker:
     # ------------------------------------------------------------------ stepping
     def step(self, hip_torque_nm: float) -> StepResult:
         """Apply ``hip_torque_nm`` (motor frame, clipped to the limit) for one control step."""
-        x0 = self._begin_step(hip_torque_nm)
+        self._begin_step(hip_torque_nm)
         status = self._stepper(self.n_substeps, self._lay, self._ks, self._cfg, self._out, self._obs)
-        return self._end_step(status, x0)
+        return self._end_step(status)
 
     def step_traced(self, hip_torque_nm: float, on_physics_step: Callable[[Walker], None]) -> StepResult:
         """:meth:`step`, calling ``on_physics_step(self)`` after every physics step inside it.
@@ -558,7 +582,8 @@ class Walker:
         (``data.time`` is its time) and :attr:`time_s`, :attr:`control_steps` still
         count the control step as not yet taken. Slow: for analyses, not learning.
         """
-        x0 = self._begin_step(hip_torque_nm)
+        self._begin_step(hip_torque_nm)
+        x0 = self._qpos[self._q_x]
         out, total = self._out, np.zeros(K.OUT_SIZE)
         status = SimStatus.RUNNING
         for _ in range(self.n_substeps):
@@ -568,44 +593,49 @@ class Walker:
             if status != SimStatus.RUNNING:
                 break
         total[K.OUT_STATUS] = status
+        total[K.OUT_HIP_DX] = self._qpos[self._q_x] - x0
+        total[K.OUT_LOWEST] = out[K.OUT_LOWEST]
         out[:] = total
-        return self._end_step(status, x0)
+        return self._end_step(status)
 
-    def _begin_step(self, hip_torque_nm: float) -> float:
-        """Check and set the torque for a control step; returns the hip's position before it (m)."""
+    def _begin_step(self, hip_torque_nm: float) -> None:
+        """Check the torque for a control step and hand it to the loop (which clips it,
+        and ignores it while Meta's PD runs)."""
         if self._status != SimStatus.RUNNING:
             raise RuntimeError(f"the simulation has stopped ({self._status.name}); call reset() first")
         tau = float(hip_torque_nm)
         if not math.isfinite(tau):
             raise ValueError(f"hip torque must be finite, got {hip_torque_nm!r}")
-        limit = self.torque_limit_nm
-        tau = limit if tau > limit else (-limit if tau < -limit else tau)
-        if self._act is not None:
+        if self._act is None:
+            self._cfg[K.CFG_TORQUE_COMMAND] = tau
+        else:
             self._act[K.ACT_SUBSTEP] = 0.0
             if self._cfg[K.CFG_PD_EVERY] == 0:
-                self._act[K.ACT_COMMAND] = tau
-        elif self._cfg[K.CFG_PD_EVERY] == 0:
-            self.data.ctrl[0] = tau
-            self._cfg[K.CFG_TORQUE] = tau
-        return float(self.data.qpos[self._q_x])
+                limit = self.torque_limit_nm
+                self._act[K.ACT_COMMAND] = limit if tau > limit else (-limit if tau < -limit else tau)
 
-    def _end_step(self, status: int, x0: float) -> StepResult:
+    def _end_step(self, status: int) -> StepResult:
         """Count the control step, look for blow-ups the loop cannot see, and report it."""
-        d, out = self.data, self._out
+        d = self.data
         self._steps += 1
-        if status == SimStatus.RUNNING and (
-            abs(d.time - self._steps * self.control_dt_s) > 0.5 * self.control_dt_s
-            or (d.ncon and d.contact.dist.min() < -MAX_PENETRATION_M)
-        ):
+        out = self._out.tolist()  # Python floats, in one call
+        if status == _RUNNING and (
             # MuJoCo resets the data on a bad acceleration; the clock jumping back shows it.
-            status = SimStatus.BLEW_UP
-        self._status = SimStatus(status)
+            abs(d.time - self._steps * self.control_dt_s) > self._half_control_dt_s
+            # A foot deep in the floor; MuJoCo's contact list is read only when one could be.
+            or (
+                not out[K.OUT_LOWEST] >= self._deep_below_m + 1e-6
+                and K.deepest_contact_m(d.contact.dist) < -MAX_PENETRATION_M
+            )
+        ):
+            status = _BLEW_UP
+        self._status = _STATUS_OF_CODE[status]
         return StepResult(
             int(out[L.OUT_FOOTSTEPS]),
-            float(out[L.OUT_STEP_LENGTH]),
+            out[L.OUT_STEP_LENGTH],
             int(out[L.OUT_TOUCHDOWNS]),
-            float(out[L.OUT_WORK]),
-            float(d.qpos[self._q_x] - x0),
+            out[L.OUT_WORK],
+            out[K.OUT_HIP_DX],
             self._status,
         )
 
@@ -660,17 +690,17 @@ class Walker:
     @property
     def hip_x_m(self) -> float:
         """Forward position of the hip (m)."""
-        return float(self.data.qpos[self._q_x])
+        return float(self._qpos[self._q_x])
 
     @property
     def hip_height_m(self) -> float:
         """Height of the hip above the floor under it (m)."""
-        return float(self.data.qpos[self._q_z]) - self.floor_height_at(self.hip_x_m)
+        return float(self._qpos[self._q_z]) - self.floor_height_at(self.hip_x_m)
 
     @property
     def hip_speed_mps(self) -> float:
         """Instantaneous forward speed of the hip (m/s)."""
-        return float(self.data.qvel[self._v_x])
+        return float(self._qvel[self._v_x])
 
     @property
     def distance_m(self) -> float:

@@ -114,6 +114,16 @@ class EpisodeSummary:
         }
 
 
+def _first_step_at(time_s: float, dt_s: float) -> int:
+    """The first control step count ``k`` with ``k * dt_s >= time_s`` (in floating point)."""
+    k = max(0, math.floor(time_s / dt_s))
+    while k * dt_s < time_s:
+        k += 1
+    while k > 0 and (k - 1) * dt_s >= time_s:
+        k -= 1
+    return k
+
+
 def _finite_or_none(x: float) -> float | None:
     return None if math.isinf(x) else x
 
@@ -143,21 +153,31 @@ class Episode:
             raise ValueError(f"walker runs at {walker.control_hz:g} Hz, the task at {spec.control_hz:g} Hz")
         self.walker = walker
         self.spec = spec
-        self.scheme = scheme
+        self._scheme = scheme
+        self._reward = None if scheme is None else scheme.reward
         self.record_steps = record_steps
         self.on_physics_step = on_physics_step
         self.step_lengths: list[float] = []
         self.last: StepResult | None = None
         self.last_work_j = 0.0
-        """The work the scheme charged in the last control step (J)."""
+        """The work the scheme charged in the last control step (J); the step's motor work
+        when the scheme pays nothing per joule."""
         self.outcome: Outcome | None = None
-        measure = "motor" if scheme is None else scheme.work_measure
+        # A scheme that pays nothing per joule needs no other measure than the step's motor work.
+        measure = "motor" if scheme is None or scheme.per_joule == 0.0 else scheme.work_measure
         self._positive_work = measure == "positive"
         self._decision_work = measure == "decision"
         self._timeout_s = spec.episode_timeout_s - 1e-9
+        self._timeout_steps = _first_step_at(self._timeout_s, walker.control_dt_s)
         self._max_footsteps = spec.max_footsteps
         self._floor_end_x = walker.floor_end_x_m - FLOOR_END_MARGIN_M
+        self._floor_ends = math.isfinite(self._floor_end_x)
         self._dt = walker.control_dt_s
+
+    @property
+    def scheme(self) -> RewardScheme | None:
+        """The reward scheme (fixed for the episode object's life)."""
+        return self._scheme
 
     def reset(self, initial: InitialCondition = PAPER_INITIAL) -> np.ndarray:
         """Start an episode; returns the stance/swing state (updated in place by every step)."""
@@ -165,6 +185,7 @@ class Episode:
         self.last = None
         self.outcome = None
         self._floor_end_x = self.walker.floor_end_x_m - FLOOR_END_MARGIN_M
+        self._floor_ends = math.isfinite(self._floor_end_x)
         return self.walker.reset(initial)
 
     def step(self, torque_nm: float, symmetric: bool = True) -> tuple[float, Outcome | None]:
@@ -195,7 +216,7 @@ class Episode:
         self.last_work_j = work
         if self.record_steps and result.footsteps:
             self.step_lengths.append(result.step_length_m / result.footsteps)
-        reward = 0.0 if self.scheme is None else self.scheme.reward(result, self._dt, work)
+        reward = 0.0 if self._reward is None else self._reward(result, self._dt, work)
         status = result.status
         if status == SimStatus.FELL:
             outcome: Outcome | None = Outcome.FELL
@@ -203,9 +224,9 @@ class Episode:
             outcome = Outcome.BLEW_UP
         elif w.footsteps >= self._max_footsteps:
             outcome = Outcome.FOOTSTEPS
-        elif w.control_steps * self._dt >= self._timeout_s:
+        elif w.control_steps >= self._timeout_steps:
             outcome = Outcome.TIMED_OUT
-        elif w.hip_x_m >= self._floor_end_x:
+        elif self._floor_ends and w.hip_x_m >= self._floor_end_x:
             outcome = Outcome.FLOOR_ENDED
         else:
             outcome = None
