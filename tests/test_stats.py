@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from metawalker.report.analysis import Run, convergence
 from metawalker.report.stats import bootstrap_interval, wilson_interval
 
 
@@ -79,3 +80,35 @@ def test_claims_hold_fail_or_stay_undecided() -> None:
     assert {v["claim"]: v["verdict"] for v in claims(results, table, 1.0)}[
         "Table II, speed: average speed 0.554"
     ] == "undecided"
+
+
+def _long_run(speed_of_min) -> Run:
+    curve = [
+        {
+            "learning_time_min": t,
+            "footsteps": 16,
+            "hip_speed_mps": speed_of_min(t),
+            "cost_of_transport": 0.1 * speed_of_min(t) / 0.5,
+            "return": 100.0,
+        }
+        for t in range(1, 901)
+    ]
+    return Run("cot-s100", {"kind": "learn", "config": {"problem": "cot"}}, None, curve)
+
+
+def test_long_run_drift_against_the_one_hour_value() -> None:
+    steady = convergence(_long_run(lambda t: 0.5))
+    assert steady["hours"] == 15.0
+    assert steady["drift"]["speed"] == 0.0 and steady["drift"]["within_tolerance"] is True
+    # Speed and CoT fall by 10 % after the first two hours: the last quarter drifts by -10 %.
+    falling = convergence(_long_run(lambda t: 0.5 if t <= 120 else 0.45))
+    assert falling["one_hour"]["speed"] == 0.5
+    assert falling["quarters"][-1]["speed"] == pytest.approx(0.45)
+    assert falling["drift"]["speed"] == pytest.approx(-0.1)
+    assert falling["drift"]["cot"] == pytest.approx(-0.1)
+    assert falling["drift"]["within_tolerance"] is False
+    # A run shorter than four hours has quarters but no drift verdict.
+    short = convergence(
+        Run("x", {"kind": "learn", "config": {"problem": "cot"}}, None, _long_run(lambda t: 0.5).curve[:200])
+    )
+    assert "drift" not in short

@@ -421,29 +421,63 @@ def adaptivity(run: Run, change_min: float, window_min: float = 5.0) -> dict[str
 
 
 # --------------------------------------------------------------------------- convergence
+ONE_HOUR_WINDOW_MIN = (45.0, 60.0)
+"""The tests that give a long run's "1 h" performance: those of its 45th to 60th minute."""
+DRIFT_TOLERANCE = 0.02
+"""A long run shows no drift when its last quarter is within 2 % of its 1 h speed and CoT."""
+
+
+def _window(curve: list[dict], lo: float, hi: float) -> dict[str, Any]:
+    """Test-run performance between ``lo`` and ``hi`` minutes of learning (inclusive)."""
+    rows = [r for r in curve if lo <= r["learning_time_min"] <= hi]
+    walk = [r for r in rows if r["footsteps"] >= FULL_FOOTSTEPS]
+    cots = [r["cost_of_transport"] for r in walk if r["cost_of_transport"] is not None]
+    return {
+        "from_min": lo,
+        "to_min": hi,
+        "tests": len(rows),
+        "walking_fraction": len(walk) / len(rows) if rows else None,
+        "speed": statistics.fmean(r["hip_speed_mps"] for r in walk) if walk else None,
+        "cot": statistics.fmean(cots) if cots else None,
+        "return": statistics.fmean(r["return"] for r in rows) if rows else None,
+    }
+
+
+def _change(new: float | None, old: float | None) -> float | None:
+    return None if new is None or old is None or old == 0 else new / old - 1.0
+
+
 def convergence(run: Run) -> dict[str, Any]:
-    """Performance in successive quarters of a long run (does it drop?)."""
+    """Performance in successive quarters of a long run, and its drift from the 1 h value.
+
+    ``drift`` compares the last quarter's walking test runs with those of the
+    45th-60th minute (the end of a Table II run): relative change of mean speed
+    and CoT, and whether both are within :data:`DRIFT_TOLERANCE`.
+    """
     if not run.curve:
         return {"run_id": run.run_id, "quarters": []}
     end = run.curve[-1]["learning_time_min"]
-    quarters = []
-    for k in range(4):
-        lo, hi = end * k / 4, end * (k + 1) / 4
-        rows = [r for r in run.curve if lo <= r["learning_time_min"] <= hi]
-        walk = [r for r in rows if r["footsteps"] >= FULL_FOOTSTEPS]
-        cots = [r["cost_of_transport"] for r in walk if r["cost_of_transport"] is not None]
-        quarters.append(
-            {
-                "from_min": lo,
-                "to_min": hi,
-                "tests": len(rows),
-                "walking_fraction": len(walk) / len(rows) if rows else None,
-                "speed": statistics.fmean(r["hip_speed_mps"] for r in walk) if walk else None,
-                "cot": statistics.fmean(cots) if cots else None,
-                "return": statistics.fmean(r["return"] for r in rows) if rows else None,
-            }
-        )
-    return {"run_id": run.run_id, "problem": run.problem, "hours": end / 60.0, "quarters": quarters}
+    quarters = [_window(run.curve, end * k / 4, end * (k + 1) / 4) for k in range(4)]
+    out: dict[str, Any] = {
+        "run_id": run.run_id,
+        "problem": run.problem,
+        "hours": end / 60.0,
+        "quarters": quarters,
+    }
+    if end >= 4 * ONE_HOUR_WINDOW_MIN[1]:
+        hour = _window(run.curve, *ONE_HOUR_WINDOW_MIN)
+        last = quarters[-1]
+        speed, cot = _change(last["speed"], hour["speed"]), _change(last["cot"], hour["cot"])
+        out["one_hour"] = hour
+        out["drift"] = {
+            "speed": speed,
+            "cot": cot,
+            "within_tolerance": None
+            if speed is None or cot is None
+            else abs(speed) <= DRIFT_TOLERANCE and abs(cot) <= DRIFT_TOLERANCE,
+            "tolerance": DRIFT_TOLERANCE,
+        }
+    return out
 
 
 # --------------------------------------------------------------------------- the paper's claims

@@ -447,6 +447,36 @@ def _convergence(rep: _Report, runs: list[analysis.Run]) -> None:
             )
     rep.results["convergence"] = data
     rep.add(_table(["problem", "quarter", "time", "walking test runs", "speed [m/s]", "CoT"], rows))
+    drift_rows = []
+    for r in runs:
+        c = data[r.problem]
+        if "drift" not in c:
+            continue
+        h, last, d = c["one_hour"], c["quarters"][-1], c["drift"]
+        verdict = {True: "no drift", False: "drifts", None: "undecided"}[d["within_tolerance"]]
+        drift_rows.append(
+            [
+                paper.PROBLEM_TITLES.get(r.problem, r.problem),
+                f"{_f(h['speed'])} / {_f(h['cot'])}",
+                f"{_f(last['speed'])} / {_f(last['cot'])}",
+                _f(None if d["speed"] is None else 100 * d["speed"], "+.1f"),
+                _f(None if d["cot"] is None else 100 * d["cot"], "+.1f"),
+                verdict,
+            ]
+        )
+    if drift_rows:
+        lo, hi = analysis.ONE_HOUR_WINDOW_MIN
+        rep.add(
+            f"Drift: the last quarter's walking test runs against those of minutes {lo:g}-{hi:g} "
+            f"(the end of a Table II run); no drift when speed and CoT stay within "
+            f"{100 * analysis.DRIFT_TOLERANCE:g} %."
+        )
+        rep.add(
+            _table(
+                ["problem", "1 h speed / CoT", "last quarter speed / CoT", "speed [%]", "CoT [%]", "verdict"],
+                drift_rows,
+            )
+        )
     rep.add(f"The paper: runs of {paper.CONVERGENCE_HOURS:g} simulated hours showed no performance drop.")
 
 
