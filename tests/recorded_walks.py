@@ -83,7 +83,13 @@ def record(episode: Episode, controller: Controller, initial: InitialCondition =
         )
 
     # The same episode, traced: every physics step is seen.
-    traced = Episode(walker, episode.spec, episode.scheme, on_physics_step=on_physics_step)
+    traced = Episode(
+        walker,
+        episode.spec,
+        episode.scheme,
+        record_steps=episode.record_steps,
+        on_physics_step=on_physics_step,
+    )
     walk.summary = run_episode(traced, controller, initial=initial, on_step=on_step)
     return walk
 

@@ -387,8 +387,23 @@ def test_no_contact_is_deeper_than_the_lowest_sphere_below_the_floor_top(terrain
 
 
 def test_a_foot_deep_in_the_floor_is_a_blow_up() -> None:
-    walker = Walker()
+    walker = Walker(control_hz=2000.0)  # one physics step: the foot is still deep after it
     walker.data.qpos[walker.qpos_address("root_z")] -= 0.05
     mujoco.mj_forward(walker.model, walker.data)
     assert walker.data.contact.dist.min() < -0.03
+    assert walker.step(0.0).status == SimStatus.BLEW_UP
+
+
+def test_a_fast_foot_is_not_a_blow_up_but_a_runaway_is() -> None:
+    # The light foot on its ankle spring whips at about 100 rad/s at toe-off in the
+    # model (docs/model.md, "Numerical blow-up"): such a walk goes on.
+    walker = Walker()
+    ankle = walker.dof_address("ankle_R")
+    for _ in range(3):
+        walker.step(0.0)
+    walker.data.qvel[ankle] = 250.0
+    assert walker.step(0.0).status == SimStatus.RUNNING
+    assert abs(walker.data.qvel[ankle]) < 100.0  # the spring and damper took it out
+    walker.reset()
+    walker.data.qvel[ankle] = 5e3  # far beyond anything the model does: numbers failing
     assert walker.step(0.0).status == SimStatus.BLEW_UP

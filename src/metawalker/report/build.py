@@ -449,14 +449,14 @@ def _convergence(rep: _Report, runs: list[analysis.Run]) -> None:
     rep.add(_table(["problem", "quarter", "time", "walking test runs", "speed [m/s]", "CoT"], rows))
     drift_rows = []
     for r in runs:
-        c = data[r.problem]
+        c = analysis.convergence(r)
         if "drift" not in c:
             continue
         h, last, d = c["one_hour"], c["quarters"][-1], c["drift"]
         verdict = {True: "no drift", False: "drifts", None: "undecided"}[d["within_tolerance"]]
         drift_rows.append(
             [
-                paper.PROBLEM_TITLES.get(r.problem, r.problem),
+                f"{paper.PROBLEM_TITLES.get(r.problem, r.problem)} (seed {r.config.get('seed', '-')})",
                 f"{_f(h['speed'])} / {_f(h['cot'])}",
                 f"{_f(last['speed'])} / {_f(last['cot'])}",
                 _f(None if d["speed"] is None else 100 * d["speed"], "+.1f"),

@@ -95,7 +95,11 @@ class GaitLogic:
     :param min_step_interval_s: heel strikes closer together than this are ignored
         (switch debouncing, s). *[choice]*
     :param max_speed: any generalized velocity above this (m/s or rad/s) is a
-        numerical blow-up (the simulator's check; the robot has none).
+        numerical blow-up (the simulator's check; the robot has none). *[choice]*
+        1000: the light feet (0.1 kg, 1e-4 kg m^2 on a 10 N m/rad ankle spring) whip
+        at 50-110 rad/s at toe-off and impacts, converged in the physics step, so
+        the former 100 cut real walks short; a numerical runaway grows past 1000
+        within a few steps.
     """
 
     touch_threshold_n: float = 0.5
@@ -105,7 +109,7 @@ class GaitLogic:
     max_hip_angle_rad: float = 1.2
     knee_release_delay_s: float = 0.0
     min_step_interval_s: float = 0.1
-    max_speed: float = 100.0
+    max_speed: float = 1000.0
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first impossible value."""

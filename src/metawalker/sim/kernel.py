@@ -14,7 +14,7 @@ hardware would read (foot switches from the touch sensors, the joint encoders,
 the body angle) and hands it over, so the robot and the simulated robot run
 the same arithmetic.
 
-Every model address the loop touches (joints, sensors, equalities) is looked up
+Every model address the loop touches (joints, sensors, equalities, geoms) is looked up
 by name when the Walker compiles its model (:func:`model_layout`) and passed in
 as an integer array, so the loop is right on every floor, whatever bodies the
 floor adds to the model.
@@ -127,7 +127,7 @@ ACT_SIZE = 8
 # then what the physics says.
 OUT_STATUS = OUT_LOGIC_SIZE  # a SimStatus
 OUT_HIP_DX = OUT_LOGIC_SIZE + 1  # forward displacement of the hip in this call (m)
-OUT_LOWEST = OUT_LOGIC_SIZE + 2  # lowest point of any floor-touching sphere in the last step's contacts (m)
+OUT_LOWEST = OUT_LOGIC_SIZE + 2  # lowest point of the floor-touching spheres at the last collision pass (m)
 OUT_SIZE = OUT_LOGIC_SIZE + 3
 
 # Stance/swing state written after each call (the learner's 6-D state).
@@ -384,8 +384,10 @@ def _lowest_point(geom_xpos, lay, cfg):
     lowest = np.inf
     for k in range(N_COLLIDERS):
         z = geom_xpos[lay[L_COLLIDER + k], 2] - cfg[CFG_COLLIDER_R + k]
-        if not (z >= lowest):
+        if z != z or z < lowest:  # NaN, once seen, stays
             lowest = z
+            if z != z:
+                break
     return lowest
 
 
@@ -460,7 +462,8 @@ def _actuated_step(
         out[i] = 0.0
     status = _RUNNING
     for _ in range(n_substeps):
-        # Within the motor's limit already: the inner loop's clip leaves it as it is.
+        # Within the motor's limit already (clipped commands, their lag and gain clipped): the
+        # inner loop's clip leaves it as it is.
         cfg[CFG_TORQUE_COMMAND] = _actuated_torque(qpos, qvel, lay, ks, cfg, act, line, noise, pd_every)
         views = (qpos, qvel, sensordata, eq_active, ctrl, geom_xpos)
         status = _control_step(step_fn, model_ptr, data_ptr, 1, *views, lay, ks, cfg, part, obs)

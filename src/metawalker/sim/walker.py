@@ -599,8 +599,9 @@ class Walker:
         return self._end_step(status)
 
     def _begin_step(self, hip_torque_nm: float) -> None:
-        """Check the torque for a control step and hand it to the loop (which clips it,
-        and ignores it while Meta's PD runs)."""
+        """Check the torque for a control step and hand it on, to be clipped to the motor's
+        limit (by the loop for the ideal motor, here for the modelled one) and ignored
+        while Meta's PD runs."""
         if self._status != SimStatus.RUNNING:
             raise RuntimeError(f"the simulation has stopped ({self._status.name}); call reset() first")
         tau = float(hip_torque_nm)
