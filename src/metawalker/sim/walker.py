@@ -272,7 +272,7 @@ class Walker:
             )
             self.set_tile_heights(self.terrain.initial_heights())
         self._ramp_body = self.model.body("ramp").id if isinstance(self.terrain, RampTerrain) else -1
-        self._deep_below_m = self.floor_top_m - MAX_PENETRATION_M
+        self._set_penetration_gate()
         self._steps = 0
         self._status = SimStatus.RUNNING
         self._start_x = 0.0
@@ -297,7 +297,7 @@ class Walker:
             )
         self.model.geom_pos[self._tile_geoms, 2] = heights - TILE_HALF_DEPTH_M
         self._tile_heights = heights.copy()
-        self._deep_below_m = self.floor_top_m - MAX_PENETRATION_M
+        self._set_penetration_gate()
 
     @property
     def tile_heights_m(self) -> np.ndarray | None:
@@ -317,7 +317,12 @@ class Walker:
         mocap = self.model.body_mocapid[self._ramp_body]
         self.data.mocap_pos[mocap] = pos
         self.data.mocap_quat[mocap] = quat
-        self._deep_below_m = self.floor_top_m - MAX_PENETRATION_M
+        self._set_penetration_gate()
+
+    def _set_penetration_gate(self) -> None:
+        # Below this lowest sphere point (m) a contact could be a blow-up's penetration; the
+        # 1 um keeps the exact check on for contacts MuJoCo rounds differently from the bound.
+        self._deep_below_m = self.floor_top_m - MAX_PENETRATION_M + 1e-6
 
     @property
     def floor_top_m(self) -> float:
@@ -625,7 +630,7 @@ class Walker:
             abs(d.time - self._steps * self.control_dt_s) > self._half_control_dt_s
             # A foot deep in the floor; MuJoCo's contact list is read only when one could be.
             or (
-                not out[K.OUT_LOWEST] >= self._deep_below_m + 1e-6
+                not out[K.OUT_LOWEST] >= self._deep_below_m
                 and K.deepest_contact_m(d.contact.dist) < -MAX_PENETRATION_M
             )
         ):

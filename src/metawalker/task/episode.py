@@ -167,8 +167,7 @@ class Episode:
         measure = "motor" if scheme is None or scheme.per_joule == 0.0 else scheme.work_measure
         self._positive_work = measure == "positive"
         self._decision_work = measure == "decision"
-        self._timeout_s = spec.episode_timeout_s - 1e-9
-        self._timeout_steps = _first_step_at(self._timeout_s, walker.control_dt_s)
+        self._timeout_steps = _first_step_at(spec.episode_timeout_s - 1e-9, walker.control_dt_s)
         self._max_footsteps = spec.max_footsteps
         self._floor_end_x = walker.floor_end_x_m - FLOOR_END_MARGIN_M
         self._floor_ends = math.isfinite(self._floor_end_x)
