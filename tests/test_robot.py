@@ -168,6 +168,18 @@ def test_ramp_slope_changes_without_rebuilding() -> None:
     assert _surface_height(walker, 1.0) == pytest.approx(0.0, abs=1e-9)
 
 
+def test_restore_keeps_the_floor_as_last_set() -> None:
+    """A snapshot holds the robot, not the floor: restored after a ramp change, the new ramp stays."""
+    walker = Walker(terrain=RampTerrain(0.0))
+    walker.reset()
+    snap = walker.snapshot()
+    walker.set_ramp_slope(math.radians(3.0))
+    walker.restore(snap)
+    expected = (5.0 - walker.terrain.start_x_m) * math.tan(math.radians(3.0))
+    assert _surface_height(walker, 5.0) == pytest.approx(expected, abs=1e-9)
+    assert walker.floor_top_m > 0.0
+
+
 def test_sim_options_are_validated() -> None:
     with pytest.raises(ValueError, match="physics_dt_s"):
         SimOptions(physics_dt_s=0.5)

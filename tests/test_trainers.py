@@ -24,23 +24,36 @@ EXPECTED = {
 def test_rewards_match_the_spec(problem: str) -> None:
     scheme = reward_scheme(problem)
     forward, backward = EXPECTED[problem]
-    assert scheme.reward(STEP, DT) == pytest.approx(forward)
-    assert scheme.reward(BACK, DT) == pytest.approx(backward)
+    assert scheme.reward(STEP, DT, STEP.work_j) == pytest.approx(forward)
+    assert scheme.reward(BACK, DT, BACK.work_j) == pytest.approx(backward)
+
+
+@pytest.mark.parametrize("problem", ["cot", "speed_cot"])
+def test_a_reward_charging_positive_work_needs_that_work(problem: str) -> None:
+    scheme = reward_scheme(problem)
+    with pytest.raises(ValueError, match=r"positive work.*work_j"):
+        scheme.reward(STEP, DT)
+    with pytest.raises(ValueError, match=r"positive work.*work_j"):
+        scheme.parts(STEP, DT)
+    assert reward_scheme(problem, work_measure="motor").reward(STEP, DT) == pytest.approx(
+        scheme.reward(STEP, DT, 2.0)
+    )
+    assert reward_scheme("speed").reward(STEP, DT) == pytest.approx(EXPECTED["speed"][0])
 
 
 @pytest.mark.parametrize("problem", PROBLEMS)
 def test_parts_sum_to_the_reward(problem: str) -> None:
     scheme = reward_scheme(problem)
     for step in (STEP, BACK):
-        parts = scheme.parts(step, DT)
+        parts = scheme.parts(step, DT, step.work_j)
         assert set(parts) == {"footstep", "work", "time", "backward"}
-        assert sum(parts.values()) == pytest.approx(scheme.reward(step, DT))
+        assert sum(parts.values()) == pytest.approx(scheme.reward(step, DT, step.work_j))
 
 
 def test_only_counted_footsteps_pay() -> None:
     stretched = StepResult(footsteps=0, step_length_m=0.0, touchdowns=1, work_j=0.0, hip_dx_m=0.01)
     for problem in PROBLEMS:
-        assert reward_scheme(problem).parts(stretched, DT)["footstep"] == 0.0
+        assert reward_scheme(problem).parts(stretched, DT, 0.0)["footstep"] == 0.0
 
 
 def test_unknown_problem_is_refused() -> None:

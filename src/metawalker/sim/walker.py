@@ -401,8 +401,17 @@ class Walker:
         )
 
     def restore(self, snap: WalkerSnapshot) -> np.ndarray:
-        """Put the Walker back into ``snap`` (taken from this Walker); returns the stance/swing state."""
+        """Put the Walker back into ``snap`` (taken from this Walker); returns the stance/swing state.
+
+        The floor is not part of a snapshot: tiles and ramp stay as last set
+        (:meth:`set_tile_heights`, :meth:`set_ramp_slope`), so a snapshot can be
+        replayed on another floor.
+        """
         mujoco.mj_setState(self.model, self.data, snap.physics, mujoco.mjtState.mjSTATE_INTEGRATION)
+        if self._ramp_body >= 0:  # the integration state carries the ramp's mocap pose
+            mocap = self.model.body_mocapid[self._ramp_body]
+            self.data.mocap_pos[mocap] = self.model.body_pos[self._ramp_body]
+            self.data.mocap_quat[mocap] = self.model.body_quat[self._ramp_body]
         mujoco.mj_forward(self.model, self.data)
         self._ks[:] = snap.logic
         self._cfg[K.CFG_TORQUE] = snap.torque_nm

@@ -114,11 +114,12 @@ class RewardScheme:
     def parts(self, step: StepMeasures, dt_s: float, work_j: float | None = None) -> dict[str, float]:
         """The reward of one control step split into its parts (for logging).
 
-        ``work_j``: the work charged (J), when the scheme's measure is not the step's motor work.
+        ``work_j``: the work charged (J), by the scheme's :attr:`work_measure`; may be
+        left out only when that is the step's motor work or the scheme pays nothing per J.
         """
         return {
             "footstep": self.per_footstep * step.footsteps + self.per_meter * step.step_length_m,
-            "work": self.per_joule * (step.work_j if work_j is None else work_j),
+            "work": self.per_joule * (self._motor_work(step) if work_j is None else work_j),
             "time": self.per_second * dt_s,
             "backward": self.backward_per_second * dt_s if step.hip_dx_m < 0.0 else 0.0,
         }
@@ -126,17 +127,26 @@ class RewardScheme:
     def reward(self, step: StepMeasures, dt_s: float, work_j: float | None = None) -> float:
         """The reward of one control step (the sum of :meth:`parts`).
 
-        ``work_j``: the work charged (J), when the scheme's measure is not the step's motor work.
+        ``work_j``: the work charged (J), by the scheme's :attr:`work_measure`; may be
+        left out only when that is the step's motor work or the scheme pays nothing per J.
         """
         r = (
             self.per_footstep * step.footsteps
             + self.per_meter * step.step_length_m
-            + self.per_joule * (step.work_j if work_j is None else work_j)
+            + self.per_joule * (self._motor_work(step) if work_j is None else work_j)
             + self.per_second * dt_s
         )
         if step.hip_dx_m < 0.0:
             r += self.backward_per_second * dt_s
         return r
+
+    def _motor_work(self, step: StepMeasures) -> float:
+        if self.per_joule != 0.0 and self.work_measure != "motor":
+            raise ValueError(
+                f"reward scheme {self.name!r} charges {self.work_measure} work, which a step's "
+                "measures do not carry: pass it as work_j (the episode measures it)"
+            )
+        return step.work_j
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict."""
