@@ -24,6 +24,17 @@ def test_simulate_json_parses_and_has_the_keys(capsys: pytest.CaptureFixture[str
     assert out["footsteps"] >= 3
 
 
+def test_footfall_reports_the_swing_contacts_of_the_falls(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["analyze", "footfall", "--controller", "pd", "--terrain", "tiles:2", "--floors", "3"]
+    assert main([*argv, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["walks"] == 3 and set(out["failure_modes"]) >= {"toe_stub", "bent_knee_touchdown"}
+    contacts = out["swing_contacts"]
+    assert contacts["n"] == out["failure_modes"]["toe_stub"] + out["failure_modes"]["bent_knee_touchdown"]
+    assert main(argv) == 0
+    assert "falls" in capsys.readouterr().out
+
+
 def test_simulate_human_summary_and_gif(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     gif = tmp_path / "walk.gif"
     assert main(["simulate", "--duration", "2", "--animate", str(gif)]) == 0

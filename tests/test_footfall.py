@@ -11,6 +11,7 @@ from metawalker.analysis.footfall import (
     record_clearances,
     record_walk,
     swing_clearances,
+    swing_contact_location,
 )
 from metawalker.control.pd import PDController
 from metawalker.learning.qlambda import QLambdaAgent
@@ -63,6 +64,7 @@ def _record(**over: object) -> FootRecord:
         "stance_ankle_x": a["stance_ankle_x"],
         "swing_ankle_x": a["swing_ankle_x"],
         "swing_clearance": a["swing_clearance"],
+        "swing_low_x": a["swing_ankle_x"] + 1.23,
         "swing_switch": switch,
         "footsteps": np.repeat([0, 1, 2], N),
         "step_lengths": np.array([0.38, 0.38]),
@@ -81,10 +83,33 @@ def test_failure_modes_of_hand_built_falls() -> None:
     stub[2 * N + 40] = True  # mid-swing, the swing ankle 0.04 m behind the stance ankle
     assert failure_mode(_record(swing_switch=stub), Outcome.FELL) == "toe_stub"
     late = _record().swing_switch.copy()
-    late[2 * N + 90] = True  # 0.16 m ahead: a touchdown, not a stub
-    assert failure_mode(_record(swing_switch=late), Outcome.FELL) == "forward"
+    late[2 * N + 90] = True  # 0.16 m ahead, no heel strike: the knee was not straight
+    assert failure_mode(_record(swing_switch=late), Outcome.FELL) == "bent_knee_touchdown"
+    # The switch flickers at toe-off: open for one sample with the foot still on the floor.
+    flicker = _record().swing_switch.copy()
+    flicker[2 * N + 6 : 2 * N + 9] = True
+    low = _record().swing_clearance.copy()
+    low[2 * N : 2 * N + 10] = 0.001
+    assert failure_mode(_record(swing_switch=flicker, swing_clearance=low), Outcome.FELL) == "forward"
     short = _record(step_lengths=np.array([0.38, 0.38, 0.38, 0.15]))
     assert failure_mode(short, Outcome.FELL) == "early_heel_strike"
+
+
+def test_swing_contact_location_of_a_hand_built_fall() -> None:
+    assert swing_contact_location(_record()) is None
+    stub = _record().swing_switch.copy()
+    stub[2 * N + 40] = True  # 0.04 m behind the stance ankle, 35 samples after lift-off
+    record = _record(swing_switch=stub)
+    where = swing_contact_location(record)
+    assert where == pytest.approx({"ahead_m": -0.2 + 0.4 * 0.4, "after_liftoff_s": 35 * 0.005})
+    # The foot's lowest point is at 1.23 m - 0.04 m = 1.19 m; tiles of 0.3 m from -1.2 m
+    # have edges at -1.2 m + 0.3 m k: the nearest is 1.2 m (k = 8), 1 cm ahead of the foot.
+    terrain = TileTerrain(0.01, tile_length_m=0.3, start_x_m=-1.2)
+    heights = np.full(terrain.n_tiles, 0.002)
+    heights[8] = 0.009  # the tile from 1.2 m
+    where = swing_contact_location(record, terrain, heights)
+    assert where["edge_m"] == pytest.approx(-0.01)
+    assert where["edge_rise_m"] == pytest.approx(0.007)
 
 
 def test_a_recorded_walk_is_the_untraced_walk_and_clears_the_floor() -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from metawalker.report.analysis import Run, convergence
+from metawalker.report.analysis import Run, convergence, drift_summary
 from metawalker.report.stats import bootstrap_interval, wilson_interval
 
 
@@ -112,3 +112,18 @@ def test_long_run_drift_against_the_one_hour_value() -> None:
         Run("x", {"kind": "learn", "config": {"problem": "cot"}}, None, _long_run(lambda t: 0.5).curve[:200])
     )
     assert "drift" not in short
+
+
+def test_drift_over_seeds_has_an_interval_and_a_verdict() -> None:
+    # Six seeds whose speed falls by 10 % after two hours, six that keep it.
+    falling = [convergence(_long_run(lambda t: 0.5 if t <= 120 else 0.45)) for _ in range(6)]
+    steady = [convergence(_long_run(lambda t: 0.5)) for _ in range(6)]
+    summary = drift_summary(falling)["cot"]
+    assert summary["n"] == 6
+    assert summary["speed"].estimate == pytest.approx(-0.1)
+    assert summary["speed"].high == pytest.approx(-0.1)
+    assert summary["verdict"] == "drifts"
+    assert drift_summary(steady)["cot"]["verdict"] == "no drift"
+    # Half of each: the interval spans both, so no verdict; too few seeds: none either.
+    assert drift_summary(falling[:3] + steady[:3])["cot"]["verdict"] == "undecided"
+    assert drift_summary(falling[:2])["cot"]["verdict"] == "undecided"

@@ -424,15 +424,26 @@ def cmd_footfall(args: argparse.Namespace) -> int:
             )
 
         modes = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in r["failure_modes"].items())
-        return "\n".join(
-            [
-                f"{r['controller']} on {r['walks']} floor(s) of {r['height_cm']:g} cm tiles: "
-                f"{r['successes']}/{r['walks']} walked 16 footsteps",
-                f"  mid-swing clearance       {q(r['mid_swing_clearance_m'])}",
-                f"  least clearance mid-swing {q(r['min_swing_clearance_m'])}",
-                f"  falls                     {modes}",
-            ]
-        )
+        lines = [
+            f"{r['controller']} on {r['walks']} floor(s) of {r['height_cm']:g} cm tiles: "
+            f"{r['successes']}/{r['walks']} walked 16 footsteps",
+            f"  mid-swing clearance       {q(r['mid_swing_clearance_m'])}",
+            f"  least clearance mid-swing {q(r['min_swing_clearance_m'])}",
+            f"  falls                     {modes}",
+        ]
+        stubs = r["swing_contacts"]
+        if stubs["n"]:
+            ahead, after = stubs["ahead_m"], stubs["after_liftoff_s"]
+            where = (
+                f"  swing contacts            swing ankle {ahead['median'] * 100:+.1f} cm from the stance "
+                f"ankle (median; {ahead['min'] * 100:+.1f} to {ahead['max'] * 100:+.1f}), "
+                f"{after['median'] * 1e3:.0f} ms after lift-off; {stubs['behind_stance_ankle']} of "
+                f"{stubs['n']} behind the stance ankle"
+            )
+            if stubs["edge_m"] is not None:
+                where += f", {stubs['at_rising_edge']} just before a rising tile edge"
+            lines.append(where)
+        return "\n".join(lines)
 
     _emit(_finite(result), args.json, human)
     return 0

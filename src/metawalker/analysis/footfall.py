@@ -11,13 +11,20 @@ untraced run). From the record:
   and its **minimum clearance** over the middle half of the swing's duration
   (the first and last quarters are lift-off and touchdown). Metres.
 - :func:`failure_mode`: what ended a walk that fell: ``backward`` (the hip
-  was behind the stance ankle), ``toe_stub`` (in the last swing the swing
-  foot's switch closed again, after lift-off, while it was less than the
-  minimum step length ahead of the stance ankle, so no footstep could count:
-  it met the floor or a tile edge in mid-swing), ``early_heel_strike`` (one of the last two footsteps
-  was shorter than :data:`SHORT_STEP_FRACTION` of the walk's median step) or
-  ``forward`` (any other fall: over the stance leg, with the last step
-  normal).
+  was behind the stance ankle); a **swing contact**: in the last swing the
+  swing foot, after it had lifted off (its switch open and its lowest point
+  more than :data:`LIFT_CLEARANCE_M` above the floor), met the floor or a tile
+  edge again without a heel strike, either ``toe_stub`` (less than the minimum
+  step length ahead of the stance ankle, so no footstep could count) or
+  ``bent_knee_touchdown`` (further ahead, but with the knee not yet straight,
+  which a heel strike needs); ``early_heel_strike`` (one of the last two
+  footsteps was shorter than :data:`SHORT_STEP_FRACTION` of the walk's median
+  step) or ``forward`` (any other fall: over the stance leg, with the last
+  step normal).
+- :func:`swing_contact_location`: where that swing contact happened: how far
+  the swing ankle was ahead of the stance ankle, how long after lift-off, and,
+  on tiles, where the swing foot's lowest point was against the nearest tile
+  edge and how much that edge rose.
 """
 
 from __future__ import annotations
@@ -39,8 +46,16 @@ from metawalker.task.spec import Outcome, TaskSpec
 SHORT_STEP_FRACTION = 0.6
 """A footstep shorter than this fraction of the walk's median step counts as an early heel strike."""
 
-FAILURE_MODES = ("backward", "toe_stub", "early_heel_strike", "forward")
+FAILURE_MODES = ("backward", "toe_stub", "bent_knee_touchdown", "early_heel_strike", "forward")
 """The ways a walk can fall, in the order :func:`failure_mode` tests them."""
+
+SWING_CONTACT_MODES = ("toe_stub", "bent_knee_touchdown")
+"""The failure modes that end with the swing foot meeting the floor (:func:`swing_contact_location`)."""
+
+LIFT_CLEARANCE_M = 0.005
+"""The swing foot has lifted off once its lowest point is this high above the floor (m).
+The switch alone does not say so: it opens for a physics step at toe-off and closes
+again for a few milliseconds in every swing, on the flat floor too."""
 
 
 @dataclass(frozen=True)
@@ -53,6 +68,7 @@ class FootRecord:
     :param stance_ankle_x: forward position of the stance ankle.
     :param swing_ankle_x: forward position of the swing ankle.
     :param swing_clearance: height of the swing foot's lowest point above the floor beneath it.
+    :param swing_low_x: forward position of the swing foot's lowest point.
     :param swing_switch: whether the swing foot's switch is closed.
     :param footsteps: counted footsteps so far.
     :param step_lengths: the length of every counted footstep, in order.
@@ -65,6 +81,7 @@ class FootRecord:
     stance_ankle_x: np.ndarray
     swing_ankle_x: np.ndarray
     swing_clearance: np.ndarray
+    swing_low_x: np.ndarray
     swing_switch: np.ndarray
     footsteps: np.ndarray
     step_lengths: np.ndarray
@@ -90,10 +107,12 @@ class _Recorder:
         left, right = w.foot_positions()
         ankles = (left[0], right[0])
         gx = w.data.geom_xpos
-        clearance = np.inf
+        clearance, low_x = np.inf, np.nan
         for gid, radius in self.spheres[2 * swing : 2 * swing + 2]:
             x, z = gx[gid, 0], gx[gid, 2]
-            clearance = min(clearance, z - radius - w.floor_height_at(x))
+            c = z - radius - w.floor_height_at(x)
+            if c < clearance:
+                clearance, low_x = c, x
         self.rows.append(
             (
                 float(w.data.time),
@@ -102,13 +121,14 @@ class _Recorder:
                 ankles[stance],
                 ankles[swing],
                 clearance,
+                low_x,
                 float(w.foot_switches()[swing]),
                 w.footsteps,
             )
         )
 
     def record(self, step_lengths: tuple[float, ...], min_step_m: float) -> FootRecord:
-        a = np.array(self.rows, dtype=float).reshape(-1, 8)
+        a = np.array(self.rows, dtype=float).reshape(-1, 9)
         return FootRecord(
             time_s=a[:, 0],
             stance=a[:, 1].astype(int),
@@ -116,8 +136,9 @@ class _Recorder:
             stance_ankle_x=a[:, 3],
             swing_ankle_x=a[:, 4],
             swing_clearance=a[:, 5],
-            swing_switch=a[:, 6] > 0,
-            footsteps=a[:, 7].astype(int),
+            swing_low_x=a[:, 6],
+            swing_switch=a[:, 7] > 0,
+            footsteps=a[:, 8].astype(int),
             step_lengths=np.array(step_lengths, dtype=float),
             min_step_m=min_step_m,
         )
@@ -185,18 +206,58 @@ def failure_mode(record: FootRecord, outcome: Outcome) -> str | None:
         return None
     if record.hip_x[-1] < record.stance_ankle_x[-1]:
         return "backward"
-    changes = np.flatnonzero(np.diff(record.stance) != 0) + 1
-    last = int(changes[-1]) if changes.size else 0
-    ahead = record.swing_ankle_x[last:] - record.stance_ankle_x[last:]
-    switch = record.swing_switch[last:]
-    # The swing foot leaves the floor some time after the stance change (double support).
-    lifted = np.flatnonzero(~switch)
-    if lifted.size and np.any(switch[lifted[0] :] & (ahead[lifted[0] :] < record.min_step_m)):
-        return "toe_stub"
+    found = _swing_contact(record)
+    if found is not None:
+        hit = found[1]
+        short = record.swing_ankle_x[hit] - record.stance_ankle_x[hit] < record.min_step_m
+        return "toe_stub" if short else "bent_knee_touchdown"
     steps = record.step_lengths
     if steps.size >= 2 and steps[-2:].min() < SHORT_STEP_FRACTION * float(np.median(steps)):
         return "early_heel_strike"
     return "forward"
+
+
+def _swing_contact(record: FootRecord) -> tuple[int, int] | None:
+    """(lift-off sample, first contact sample after it) of the last swing, or ``None``."""
+    changes = np.flatnonzero(np.diff(record.stance) != 0) + 1
+    last = int(changes[-1]) if changes.size else 0
+    switch = record.swing_switch[last:]
+    lifted = np.flatnonzero(~switch & (record.swing_clearance[last:] > LIFT_CLEARANCE_M))
+    if not lifted.size:
+        return None
+    hits = np.flatnonzero(switch[lifted[0] :])
+    if not hits.size:
+        return None
+    return last + int(lifted[0]), last + int(lifted[0] + hits[0])
+
+
+def swing_contact_location(
+    record: FootRecord, terrain: TileTerrain | None = None, tile_heights_m: np.ndarray | None = None
+) -> dict[str, float] | None:
+    """Where the last swing's foot met the floor after lift-off, or ``None`` if it did not.
+
+    Returns ``ahead_m``, the swing ankle's position ahead of the stance ankle at the
+    contact (negative: still behind it), ``after_liftoff_s``, the time since the
+    foot lifted off (:data:`LIFT_CLEARANCE_M`), and on tiles (``terrain`` and the floor's
+    ``tile_heights_m`` given) ``edge_m``, the swing foot's lowest point relative to
+    the nearest tile edge (negative: before it), and ``edge_rise_m``, how much the
+    floor rises across that edge (negative: it drops).
+    """
+    found = _swing_contact(record)
+    if found is None:
+        return None
+    lift, hit = found
+    where = {
+        "ahead_m": float(record.swing_ankle_x[hit] - record.stance_ankle_x[hit]),
+        "after_liftoff_s": float(record.time_s[hit] - record.time_s[lift]),
+    }
+    if terrain is not None and tile_heights_m is not None:
+        x = float(record.swing_low_x[hit])
+        k = round((x - terrain.start_x_m) / terrain.tile_length_m)
+        k = min(max(k, 1), terrain.n_tiles - 1)
+        where["edge_m"] = x - (terrain.start_x_m + k * terrain.tile_length_m)
+        where["edge_rise_m"] = float(tile_heights_m[k] - tile_heights_m[k - 1])
+    return where
 
 
 def _quantiles(x: np.ndarray) -> dict[str, float | None]:
@@ -220,16 +281,22 @@ def footfall_on_floors(
     (``height_m`` 0 gives one walk on the flat floor). Returns the number of
     walks and of 16-footstep successes, the distributions over all complete
     swings of the mid-swing and minimum clearances (m: n, min, 5th percentile,
-    median) and the count of each failure mode.
+    median), the count of each failure mode, and where the swing contacts of
+    :data:`SWING_CONTACT_MODES` happened (:func:`swing_contact_location` of each:
+    the distribution of each measure, ``min``/``median``/``max``, the number behind
+    the stance ankle, and the number at a rising tile edge: the foot's lowest point
+    within :data:`STUB_EDGE_WINDOW_M` before a tile edge that rises).
     """
-    if height_m > 0.0:
+    terrain = TileTerrain(height_m) if height_m > 0.0 else None
+    if terrain is not None:
         floors = evaluation_floors(height_m, n_floors, seed)
-        episode = make_episode(config, TileTerrain(height_m).spec(), scheme=False)
+        episode = make_episode(config, terrain.spec(), scheme=False)
     else:
         floors = [None]
         episode = make_episode(config, "flat", scheme=False)
     mids, lows = [], []
     modes = dict.fromkeys(FAILURE_MODES, 0)
+    stubs: list[dict[str, float]] = []
     successes = 0
     for heights in floors:
         if heights is not None:
@@ -242,6 +309,8 @@ def footfall_on_floors(
         mode = failure_mode(record, summary.outcome)
         if mode is not None:
             modes[mode] += 1
+        if mode in SWING_CONTACT_MODES:
+            stubs.append(swing_contact_location(record, terrain, heights))  # type: ignore[arg-type]
     return {
         "height_cm": height_m * 100,
         "walks": len(floors),
@@ -249,4 +318,26 @@ def footfall_on_floors(
         "mid_swing_clearance_m": _quantiles(np.concatenate(mids)),
         "min_swing_clearance_m": _quantiles(np.concatenate(lows)),
         "failure_modes": modes,
+        "swing_contacts": _stub_summary(stubs),
     }
+
+
+STUB_EDGE_WINDOW_M = 0.03
+"""A swing contact whose foot's lowest point lies this close before a rising tile edge (m) is at that edge."""
+
+
+def _stub_summary(stubs: list[dict[str, float]]) -> dict[str, Any]:
+    """Distributions of the swing contacts' locations (m, s) and the counts behind the
+    stance ankle and at a rising edge."""
+    out: dict[str, Any] = {"n": len(stubs)}
+    for key in ("ahead_m", "after_liftoff_s", "edge_m", "edge_rise_m"):
+        x = np.array([s[key] for s in stubs if key in s])
+        out[key] = (
+            {"min": float(x.min()), "median": float(np.median(x)), "max": float(x.max())} if x.size else None
+        )
+    out["behind_stance_ankle"] = sum(s["ahead_m"] < 0.0 for s in stubs)
+    out["at_rising_edge"] = sum(
+        -STUB_EDGE_WINDOW_M <= s.get("edge_m", np.nan) <= 0.0 and s.get("edge_rise_m", 0.0) > 0.0
+        for s in stubs
+    )
+    return out

@@ -480,6 +480,36 @@ def convergence(run: Run) -> dict[str, Any]:
     return out
 
 
+def drift_summary(convergences: Iterable[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per problem, the drift of :func:`convergence` over its seeds: n, and the mean
+    relative change of speed and of CoT with a bootstrap 95 % interval.
+
+    ``verdict``: *no drift* when both intervals lie within :data:`DRIFT_TOLERANCE`,
+    *drifts* when either lies wholly outside it, otherwise (and below
+    :data:`MIN_VERDICT_N` seeds) *undecided*.
+    """
+    by_problem: dict[str, list[dict[str, Any]]] = {}
+    for c in convergences:
+        d = c.get("drift")
+        if d and d["speed"] is not None and d["cot"] is not None:
+            by_problem.setdefault(c["problem"], []).append(d)
+    out = {}
+    for problem, drifts in by_problem.items():
+        speed = bootstrap_interval([d["speed"] for d in drifts])
+        cot = bootstrap_interval([d["cot"] for d in drifts])
+        tol = DRIFT_TOLERANCE
+        if len(drifts) < MIN_VERDICT_N:
+            verdict = "undecided"
+        elif all(-tol <= ci.low and ci.high <= tol for ci in (speed, cot)):
+            verdict = "no drift"
+        elif any(ci.high < -tol or ci.low > tol for ci in (speed, cot)):
+            verdict = "drifts"
+        else:
+            verdict = "undecided"
+        out[problem] = {"n": len(drifts), "speed": speed, "cot": cot, "verdict": verdict}
+    return out
+
+
 # --------------------------------------------------------------------------- the paper's claims
 MIN_VERDICT_N = 5
 """Fewer runs than this give no verdict on a claim (an interval over 1-4 seeds says little)."""

@@ -26,6 +26,7 @@ from metawalker.experiments.transfer import cached_candidate, candidate_settings
 from metawalker.io.files import read_json, write_json_atomic, write_text_atomic
 from metawalker.io.store import FolderBusyError, ResultsStore, folder_lock
 from metawalker.report import analysis, paper, plots
+from metawalker.report.stats import Interval
 
 BEST_PER_PROBLEM = 3
 
@@ -53,6 +54,11 @@ def _f(x: Any, fmt: str = ".3f") -> str:
 def _ci(ci: list[float] | None, fmt: str = ".3f") -> str:
     """``[low, high]`` of a 95 % interval, or nothing."""
     return "" if ci is None else f"[{format(ci[0], fmt)}, {format(ci[1], fmt)}]"
+
+
+def _pct_ci(interval: Interval) -> str:
+    """``est [low, high]`` of a relative change, in percent."""
+    return f"{100 * interval.estimate:+.1f} [{100 * interval.low:+.1f}, {100 * interval.high:+.1f}]"
 
 
 def _table(header: list[str], rows: list[list[str]]) -> str:
@@ -433,7 +439,7 @@ def _convergence(rep: _Report, runs: list[analysis.Run]) -> None:
     rows, data = [], {}
     for r in runs:
         c = analysis.convergence(r)
-        data[r.problem] = c
+        data[r.run_id] = c
         for k, q in enumerate(c["quarters"]):
             rows.append(
                 [
@@ -446,6 +452,16 @@ def _convergence(rep: _Report, runs: list[analysis.Run]) -> None:
                 ]
             )
     rep.results["convergence"] = data
+    summary = analysis.drift_summary(data.values())
+    rep.results["drift_summary"] = {
+        problem: {
+            "n": v["n"],
+            "speed": [v["speed"].estimate, v["speed"].low, v["speed"].high],
+            "cot": [v["cot"].estimate, v["cot"].low, v["cot"].high],
+            "verdict": v["verdict"],
+        }
+        for problem, v in summary.items()
+    }
     rep.add(_table(["problem", "quarter", "time", "walking test runs", "speed [m/s]", "CoT"], rows))
     drift_rows = []
     for r in runs:
@@ -475,6 +491,23 @@ def _convergence(rep: _Report, runs: list[analysis.Run]) -> None:
             _table(
                 ["problem", "1 h speed / CoT", "last quarter speed / CoT", "speed [%]", "CoT [%]", "verdict"],
                 drift_rows,
+            )
+        )
+    if any(v["n"] > 1 for v in summary.values()):
+        rep.add("Drift over the seeds of each problem: mean relative change [95 % bootstrap interval].")
+        rep.add(
+            _table(
+                ["problem", "seeds", "speed [%]", "CoT [%]", "verdict"],
+                [
+                    [
+                        paper.PROBLEM_TITLES.get(problem, problem),
+                        str(v["n"]),
+                        _pct_ci(v["speed"]),
+                        _pct_ci(v["cot"]),
+                        v["verdict"],
+                    ]
+                    for problem, v in summary.items()
+                ],
             )
         )
     rep.add(f"The paper: runs of {paper.CONVERGENCE_HOURS:g} simulated hours showed no performance drop.")
