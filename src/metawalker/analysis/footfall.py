@@ -285,7 +285,7 @@ def footfall_on_floors(
     :data:`SWING_CONTACT_MODES` happened (:func:`swing_contact_location` of each:
     the distribution of each measure, ``min``/``median``/``max``, the number behind
     the stance ankle, and the number at a rising tile edge: the foot's lowest point
-    within :data:`STUB_EDGE_WINDOW_M` before a tile edge that rises).
+    within :data:`EDGE_WINDOW_M` before a tile edge that rises).
     """
     terrain = TileTerrain(height_m) if height_m > 0.0 else None
     if terrain is not None:
@@ -318,15 +318,15 @@ def footfall_on_floors(
         "mid_swing_clearance_m": _quantiles(np.concatenate(mids)),
         "min_swing_clearance_m": _quantiles(np.concatenate(lows)),
         "failure_modes": modes,
-        "swing_contacts": _stub_summary(stubs),
+        "swing_contacts": _contact_summary(stubs),
     }
 
 
-STUB_EDGE_WINDOW_M = 0.03
+EDGE_WINDOW_M = 0.03
 """A swing contact whose foot's lowest point lies this close before a rising tile edge (m) is at that edge."""
 
 
-def _stub_summary(stubs: list[dict[str, float]]) -> dict[str, Any]:
+def _contact_summary(stubs: list[dict[str, float]]) -> dict[str, Any]:
     """Distributions of the swing contacts' locations (m, s) and the counts behind the
     stance ankle and at a rising edge."""
     out: dict[str, Any] = {"n": len(stubs)}
@@ -337,7 +337,6 @@ def _stub_summary(stubs: list[dict[str, float]]) -> dict[str, Any]:
         )
     out["behind_stance_ankle"] = sum(s["ahead_m"] < 0.0 for s in stubs)
     out["at_rising_edge"] = sum(
-        -STUB_EDGE_WINDOW_M <= s.get("edge_m", np.nan) <= 0.0 and s.get("edge_rise_m", 0.0) > 0.0
-        for s in stubs
+        -EDGE_WINDOW_M <= s.get("edge_m", np.nan) <= 0.0 and s.get("edge_rise_m", 0.0) > 0.0 for s in stubs
     )
     return out

@@ -465,7 +465,7 @@ def _convergence(rep: _Report, runs: list[analysis.Run]) -> None:
     rep.add(_table(["problem", "quarter", "time", "walking test runs", "speed [m/s]", "CoT"], rows))
     drift_rows = []
     for r in runs:
-        c = analysis.convergence(r)
+        c = data[r.run_id]
         if "drift" not in c:
             continue
         h, last, d = c["one_hour"], c["quarters"][-1], c["drift"]
