@@ -4,13 +4,22 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+from pathlib import Path
 
 import pytest
 
-from metawalker.cli import LEARN_SETTINGS, build_parser
+from metawalker.cli import LEARN_SETTINGS, build_parser, main
+from metawalker.configtools import FieldError
+from metawalker.control.pd import PDController
 from metawalker.envs.meta import MetaEnv
-from metawalker.runs import RunConfig
+from metawalker.io.policyfile import load_policy
+from metawalker.robot.logic import GaitLogic
+from metawalker.runs import RunConfig, make_episode, make_walker
+from metawalker.runtime import OnboardController
+from metawalker.runtime.cexport import export_c
+from metawalker.task.episode import Episode, run_episode
 from metawalker.task.spec import EpisodeSpec, TaskSpec, setting_docs
+from recorded_walks import fresh_policy
 
 SETTINGS = setting_docs(TaskSpec)
 
@@ -68,3 +77,62 @@ def test_one_check_refuses_a_bad_setting_everywhere(field: str, value: float) ->
         RunConfig(**{field: value})
     with pytest.raises(ValueError, match=field):
         MetaEnv(**{field: value})
+
+
+# --------------------------------------------------------------------------- knee-release delay
+def test_the_knee_release_delay_is_a_run_setting_that_keeps_the_papers_run_ids() -> None:
+    assert "knee_release_delay_s" not in RunConfig().to_dict()  # so every run id from before stays
+    delayed = RunConfig(knee_release_delay_s=0.05)
+    assert delayed.to_dict()["knee_release_delay_s"] == 0.05
+    assert RunConfig.from_dict(delayed.to_dict()) == delayed
+    assert make_walker(delayed).gait.knee_release_delay_s == 0.05
+    assert make_walker(RunConfig()).gait == GaitLogic()
+    env = MetaEnv(knee_release_delay_s=0.05)
+    assert env.walker.gait.knee_release_delay_s == 0.05
+    with pytest.raises(FieldError, match="knee_release_delay_s"):
+        RunConfig(knee_release_delay_s=0.6)
+    with pytest.raises(FieldError, match="knee_release_delay_s"):
+        RunConfig(knee_release_delay_s=-0.01)
+
+
+def test_a_later_knee_release_changes_the_walk() -> None:
+    """The delay reaches the robot logic: the swing knee unlatches later, so the gait differs."""
+    walks = []
+    for delay in (0.0, 0.08):
+        episode = make_episode(TaskSpec(knee_release_delay_s=delay, max_footsteps=6), scheme=False)
+        released_at: list[float] = []  # when a latched knee unlatches (s), at the control rate
+        latched = {"L": True, "R": True}
+
+        def watch(ep: Episode, out: list[float] = released_at, was: dict[str, bool] = latched) -> None:
+            for side in ("L", "R"):
+                now = ep.walker.knee_latched(side)
+                if was[side] and not now:
+                    out.append(ep.walker.time_s)
+                was[side] = now
+
+        summary = run_episode(episode, PDController(), on_step=watch)
+        walks.append((summary, released_at))
+    (plain, released_plain), (late, released_late) = walks
+    assert plain.footsteps == 6
+    assert released_late[0] > released_plain[0] + 0.04  # after the first heel strike, by about the delay
+    assert late.distance_m != plain.distance_m
+
+
+def test_a_policy_runs_on_board_and_in_c_with_the_knee_release_delay_it_learned_with(tmp_path: Path) -> None:
+    path = fresh_policy(tmp_path / "delayed.npz", knee_release_delay_s=0.05)
+    policy = load_policy(path)
+    assert policy.gait().knee_release_delay_s == 0.05
+    assert policy.walker_settings()["knee_release_delay_s"] == 0.05
+    assert OnboardController(policy).gait.knee_release_delay_s == 0.05
+    header = export_c(policy, tmp_path / "c").files
+    text = next(f for f in header if f.name == "metawalker_policy.h").read_text()
+    assert f"MW_KNEE_RELEASE_DELAY_S {(0.05).hex()}" in " ".join(text.split())
+    plain = load_policy(fresh_policy(tmp_path / "plain.npz"))
+    assert "knee_release_delay_s" not in plain.walker_settings() and plain.gait() == GaitLogic()
+
+
+def test_learn_takes_the_knee_release_delay_from_the_command_line(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["learn", "--knee-release-delay-s", "-1", "--minutes", "0.1"]) == 2
+    assert "--knee-release-delay-s must be >= 0" in capsys.readouterr().err
+    assert main(["learn", "--knee-release-delay-s", "0.9", "--minutes", "0.1"]) == 2
+    assert "knee_release_delay_s" in capsys.readouterr().err

@@ -45,6 +45,21 @@ def _positive_float(name: str, maximum: float = math.inf, minimum: float = 0.0) 
     return parse
 
 
+def _non_negative_float(name: str) -> Callable[[str], float]:
+    """An argparse type: a finite number >= 0."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not (math.isfinite(value) and value >= 0):
+            raise argparse.ArgumentTypeError(f"{name} must be >= 0, got {text}")
+        return value
+
+    return parse
+
+
 def _int_at_least(name: str, minimum: int, maximum: int | None = None) -> Callable[[str], int]:
     """An argparse type: an integer in [minimum, maximum]."""
 
@@ -122,6 +137,8 @@ def _spec_options(parser: argparse.ArgumentParser, names: Sequence[str], default
         kind = {"float": _positive_float(flags[0]), "int": _positive_int(flags[0]), "str": str}[d["type"]]
         if name == "terrain":
             kind = _terrain
+        elif name in _ZERO_ALLOWED:
+            kind = _non_negative_float(flags[0])
         extra = {"problem": {"choices": PROBLEMS}, "work_measure": {"choices": WORK_MEASURES}}.get(name, {})
         parser.add_argument(
             *flags,
@@ -132,6 +149,9 @@ def _spec_options(parser: argparse.ArgumentParser, names: Sequence[str], default
             **extra,
         )
 
+
+_ZERO_ALLOWED = ("knee_release_delay_s",)
+"""Float settings whose default is 0, so a given 0 is not refused."""
 
 _FLAG_ALIASES = {"physics_dt_s": ("--physics-dt",), "torque_limit_nm": ("--torque-limit",)}
 """Older spellings of setting options, still accepted."""
@@ -147,7 +167,7 @@ def _spec_values(args: argparse.Namespace, names: Sequence[str]) -> dict[str, An
     return out
 
 
-SIMULATE_SETTINGS = ("terrain", "control_hz", "physics_dt_s", "max_footsteps")
+SIMULATE_SETTINGS = ("terrain", "control_hz", "physics_dt_s", "max_footsteps", "knee_release_delay_s")
 LEARN_SETTINGS = (
     "problem",
     "terrain",
@@ -158,6 +178,7 @@ LEARN_SETTINGS = (
     "torque_limit_nm",
     "walk_footstep_reward",
     "work_measure",
+    "knee_release_delay_s",
 )
 
 
@@ -291,7 +312,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------- analyze
-ANALYZE_SETTINGS = ("terrain", "control_hz", "physics_dt_s", "torque_limit_nm")
+ANALYZE_SETTINGS = ("terrain", "control_hz", "physics_dt_s", "torque_limit_nm", "knee_release_delay_s")
+FOOTFALL_SETTINGS = ("control_hz", "physics_dt_s", "torque_limit_nm", "knee_release_delay_s")
 
 GSN_AGREEMENT = 0.1
 """The gait sensitivity norm is reported as reliable when the values at the default floor
@@ -399,7 +421,7 @@ def cmd_footfall(args: argparse.Namespace) -> int:
     from metawalker.task.spec import TaskSpec
 
     controller, settings = _load_controller(args.controller)
-    values = settings | _spec_values(args, ("control_hz", "physics_dt_s", "torque_limit_nm"))
+    values = settings | _spec_values(args, FOOTFALL_SETTINGS)
     floor = args.terrain
     if not isinstance(floor, TileTerrain | FlatTerrain):
         raise UsageError(
@@ -917,19 +939,6 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------- onboard
-def _non_negative_float(name: str) -> Callable[[str], float]:
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (math.isfinite(value) and value >= 0):
-            raise argparse.ArgumentTypeError(f"{name} must be >= 0, got {text}")
-        return value
-
-    return parse
-
-
 def cmd_onboard(args: argparse.Namespace) -> int:
     from metawalker.io.policyfile import PolicyFileError, load_policy
     from metawalker.runs import RunConfig, make_episode
@@ -1189,7 +1198,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=1000,
         help="seed of the evaluation floors (default: 1000, the report's)",
     )
-    _spec_options(ff, ("control_hz", "physics_dt_s", "torque_limit_nm"), "the policy's, else ")
+    _spec_options(ff, FOOTFALL_SETTINGS, "the policy's, else ")
     ff.add_argument("--json", action="store_true", help="print one JSON object")
     ff.set_defaults(func=cmd_footfall)
 

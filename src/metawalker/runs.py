@@ -68,6 +68,11 @@ RANDOMIZE = ("none", *(c for c in CONDITIONS if c != "nominal"))
 """What a learning session may randomise: nothing, one perturbation or the mix."""
 
 
+OMITTED_AT_DEFAULT = {"randomize": "none", "knee_release_delay_s": 0.0}
+"""Settings added after runs were published: written to run files (and so to run ids) only when
+they differ from these defaults."""
+
+
 @dataclass(frozen=True)
 class TerrainChange:
     """Switch the floor during learning, without telling the learner.
@@ -141,10 +146,12 @@ class RunConfig(TaskSpec):
         return from_dict(cls, data, path)
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON/TOML-ready dict; ``randomize`` only when set, so the paper's runs keep their ids."""
+        """A JSON/TOML-ready dict; the settings of :data:`OMITTED_AT_DEFAULT` only when set,
+        so the runs from before they existed keep their ids."""
         data = to_dict(self)
-        if self.randomize == "none":
-            del data["randomize"]
+        for name, default in OMITTED_AT_DEFAULT.items():
+            if data[name] == default:
+                del data[name]
         return data
 
 
@@ -202,6 +209,7 @@ def make_walker(config: TaskSpec, terrain: str | None = None) -> Walker:
         control_hz=config.control_hz,
         physics=SimOptions(physics_dt_s=config.physics_dt_s),
         hip_torque_limit_nm=config.torque_limit_nm,
+        gait=config.gait(),
     )
 
 
@@ -416,8 +424,8 @@ def summarize(
     walking = [r for r in curve if r.footsteps >= config.max_footsteps]
     speeds = [r.hip_speed_mps for r in walking]
     cots = [r.cost_of_transport for r in walking if r.cost_of_transport is not None]
-    randomized = {} if config.randomize == "none" else {"randomize": config.randomize}
-    return randomized | {
+    changed = {k: v for k, v in config.to_dict().items() if k in OMITTED_AT_DEFAULT}
+    return changed | {
         "problem": config.problem,
         "seed": config.seed,
         "terrain": config.terrain,

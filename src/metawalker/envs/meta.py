@@ -165,6 +165,7 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``torque_limit_nm`` | 8.0 | the action bounds and the motor limit (N m) |
     | ``walk_footstep_reward`` | 10.0 | reward per footstep of the walk problem |
     | ``work_measure`` | ``"positive"`` | what the per-joule reward charges: motor, positive, decision |
+    | ``knee_release_delay_s`` | 0.0 | robot logic: heel strike to the swing knee's release (s) |
     | ``observation`` | ``"full"`` | ``"full"`` (19 numbers) or ``"symmetric"`` (the paper's 6) |
     | ``reset_noise_scale`` | 0.0 | noise on the initial condition (rad, rad/s) |
     | ``n_discrete`` | ``None`` | ``Discrete(n)`` torques instead of the ``Box`` |
@@ -197,6 +198,7 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
         torque_limit_nm: float = _T.torque_limit_nm,
         walk_footstep_reward: float = _T.walk_footstep_reward,
         work_measure: str = _T.work_measure,
+        knee_release_delay_s: float = _T.knee_release_delay_s,
         observation: str = "full",
         reset_noise_scale: float = 0.0,
         n_discrete: int | None = None,
@@ -213,6 +215,7 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
             torque_limit_nm=torque_limit_nm,
             walk_footstep_reward=walk_footstep_reward,
             work_measure=work_measure,
+            knee_release_delay_s=knee_release_delay_s,
         )
         if observation not in ("full", "symmetric"):
             raise ValueError(f"observation must be 'full' or 'symmetric', got {observation!r}")
@@ -229,6 +232,7 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
             control_hz=control_hz,
             physics=SimOptions(physics_dt_s=physics_dt_s),
             hip_torque_limit_nm=torque_limit_nm,
+            gait=self.task.gait(),
         )
         self.episode = Episode(self.walker, self.task, self.task.scheme())
         self.scheme = self.episode.scheme

@@ -227,11 +227,12 @@ def export_c(
     :param policy: a loaded policy file.
     :param out_dir: the folder.
     :param weights: the weights' precision: ``float16``, ``float32`` or ``float64``.
-    :param gait: the robot logic's thresholds (the simulator's defaults).
+    :param gait: the robot logic's thresholds (default: the simulator's, with the policy's
+        ``knee_release_delay_s``).
     :param robot: the robot, for its leg lengths.
     """
     _weight_type(weights)
-    gait = gait if gait is not None else GaitLogic()
+    gait = gait if gait is not None else policy.gait()
     gait.validate()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -108,7 +108,8 @@ class OnboardController:
         (``max_footsteps``, ``episode_timeout_s``), as learning runs end in the
         simulator; default: when learning. Without them only a fall, or the
         ``end`` given to :meth:`on_control_tick`, ends an episode.
-    :param gait: the logic's thresholds (the simulator's defaults).
+    :param gait: the logic's thresholds (default: the simulator's, with the policy's
+        ``knee_release_delay_s``).
     :param robot: the robot, for its leg lengths (Table I).
     """
 
@@ -139,7 +140,7 @@ class OnboardController:
             )
         self._positive_work = self.scheme.work_measure == "positive"
         self._pw0 = 0.0
-        self.gait = gait if gait is not None else GaitLogic()
+        self.gait = gait if gait is not None else self.spec.gait()
         self.gait.validate()
         self.episode_limits = keep_learning if episode_limits is None else episode_limits
         self._max_footsteps = self.spec.max_footsteps

@@ -433,6 +433,7 @@ class PerturbedEpisodes:
                 control_hz=s.control_hz,
                 physics=SimOptions(physics_dt_s=s.physics_dt_s),
                 hip_torque_limit_nm=s.torque_limit_nm,
+                gait=s.gait(),
             )
             self._cached = (key, Episode(walker, s, self.scheme))
         episode = self._cached[1]

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from metawalker.configtools import FieldError
-from metawalker.robot.logic import DEFAULT_CONTROL_HZ, steps_per_control
+from metawalker.robot.logic import DEFAULT_CONTROL_HZ, GaitLogic, steps_per_control
 from metawalker.robot.mjcf import SimOptions
 from metawalker.robot.params import META
 from metawalker.robot.terrain import parse_terrain
@@ -97,6 +97,8 @@ MAX_FOOTSTEPS = 10**9
 """The largest footstep limit (more than any floor or episode can give)."""
 MAX_TORQUE_NM = 100.0
 """The largest hip torque limit (N m): over ten times Meta's motor (8 N m); more throws the robot."""
+MAX_KNEE_RELEASE_DELAY_S = 0.5
+"""The longest knee-release delay (s): about a whole step; later, the swing leg never unlatches in time."""
 MAX_REWARD = 1e6
 """The largest reward per footstep of the walk problem, in magnitude."""
 
@@ -143,6 +145,11 @@ class EpisodeSpec:
     torque_limit_nm: float = setting(
         META.hip_torque_limit_nm, "N m", "hip motor limit; the learner's torques span [-limit, limit]"
     )
+    knee_release_delay_s: float = setting(
+        GaitLogic.knee_release_delay_s,
+        "s",
+        "robot logic: delay from heel strike to releasing the new swing leg's knee latch",
+    )
 
     def __post_init__(self) -> None:
         require_range("physics_dt_s", self.physics_dt_s, 1e-5, 0.01, "s")
@@ -165,6 +172,11 @@ class EpisodeSpec:
             )
         require_range("episode_timeout_s", self.episode_timeout_s, 0.0, MAX_EPISODE_S, "s", low_open=True)
         require_range("torque_limit_nm", self.torque_limit_nm, 0.0, MAX_TORQUE_NM, "N m", low_open=True)
+        require_range("knee_release_delay_s", self.knee_release_delay_s, 0.0, MAX_KNEE_RELEASE_DELAY_S, "s")
+
+    def gait(self) -> GaitLogic:
+        """The robot's low-level logic under these settings (the simulator's defaults otherwise)."""
+        return GaitLogic(knee_release_delay_s=float(self.knee_release_delay_s))
 
     @property
     def control_dt_s(self) -> float:
