@@ -272,3 +272,16 @@ def test_a_file_from_before_work_measure_reads_as_learned_charging_all_motor_wor
     assert old.config["work_measure"] == "motor"
     assert RunConfig.from_dict(old.config).scheme().work_measure == "motor"
     assert RunConfig().work_measure == "positive"
+
+
+def test_a_knee_release_delay_out_of_range_is_refused_at_load(tmp_path: Path) -> None:
+    run = RunConfig()
+    agent = QLambdaAgent(make_coder(run), run.learner, run.seed)
+    path = save_policy(
+        tmp_path / "late.npz",
+        agent,
+        run.to_dict() | {"knee_release_delay_s": 2.0},
+        learning_time_s=0.0,
+        learning_runs=0,
+    )
+    _refused(path, "knee_release_delay_s must be in")
