@@ -326,6 +326,8 @@ def test_reproduce_smoke_writes_every_table_and_plot(tmp_path: Path) -> None:
     assert list((tmp_path / "best" / "walk").glob("rank1-seed31.npz"))
     results = json.loads((report.parent / "results.json").read_text())
     assert results["table2"]["walk"]["converged"] == 1
+    assert "learned against PD" in text
+    assert [r["versus_pd"] for r in results["robustness"]["rows"]] == ["undecided", "undecided"]  # 1 seed
     # The download candidate was tested under the mix once, and the result is kept.
     (candidate,) = results["download_candidates"]["walk"]["rows"]
     assert candidate["download_rank"] == 1 and candidate["mix_episodes"] == 2

@@ -82,6 +82,19 @@ def test_claims_hold_fail_or_stay_undecided() -> None:
     ] == "undecided"
 
 
+def test_learned_against_pd_per_height_by_non_overlapping_intervals() -> None:
+    from metawalker.report.analysis import versus_pd
+
+    def row(learned: list[float], pd: list[float], n: int = 10) -> dict:
+        return {"learned_mean_ci": [*learned, n], "pd_ci": [*pd, 20]}
+
+    assert versus_pd(row([0.6, 0.8], [0.2, 0.5])) == "better"
+    assert versus_pd(row([0.1, 0.3], [0.58, 0.92])) == "worse"
+    assert versus_pd(row([0.52, 0.75], [0.58, 0.92])) == "overlap"
+    assert versus_pd(row([0.6, 0.8], [0.2, 0.5], n=2)) == "undecided"  # too few seeds
+    assert versus_pd({"learned_mean_ci": [0.6, 0.8, 10], "pd_ci": None}) == "undecided"
+
+
 def _long_run(speed_of_min) -> Run:
     curve = [
         {

@@ -343,6 +343,23 @@ def mean_curve(
 
 
 # --------------------------------------------------------------------------- robustness
+def versus_pd(row: dict[str, Any]) -> str:
+    """The learned walkers' mean success at one height against the PD's, by their 95 % intervals.
+
+    ``better`` (the learned interval lies wholly above the PD's), ``worse``
+    (wholly below), ``overlap``, or ``undecided`` (no PD evaluation, or fewer
+    than :data:`MIN_VERDICT_N` learned seeds). ``row`` is a row of :func:`robustness`.
+    """
+    ci, pd_ci = row.get("learned_mean_ci"), row.get("pd_ci")
+    if ci is None or pd_ci is None or ci[2] < MIN_VERDICT_N:
+        return "undecided"
+    if ci[0] > pd_ci[1]:
+        return "better"
+    if ci[1] < pd_ci[0]:
+        return "worse"
+    return "overlap"
+
+
 def robustness(runs: list[Run]) -> dict[str, Any]:
     """Success rates of learned walkers and of the PD controller per tile height."""
     by_height: dict[float, dict[str, Any]] = {}
@@ -368,6 +385,7 @@ def robustness(runs: list[Run]) -> dict[str, Any]:
         row["learned_mean_ci"] = _ci(bootstrap_interval(rates))
         row["learned_best"] = max(rates) if rates else None
         row["pd_ci"] = _ci(wilson_interval(*row["pd_counts"])) if row.get("pd_counts") else None
+        row["versus_pd"] = versus_pd(row)
         rows.append(row)
 
     def largest(key: str) -> float | None:
@@ -577,14 +595,7 @@ def claims(
                     "verdict": copes,
                 }
             )
-            if ci is None or pd_ci is None or ci[2] < MIN_VERDICT_N:
-                better = "undecided"
-            elif ci[0] > pd_ci[1]:
-                better = "holds"
-            elif ci[1] < pd_ci[0]:
-                better = "fails"
-            else:
-                better = "undecided"
+            better = {"better": "holds", "worse": "fails"}.get(versus_pd(r), "undecided")
             out.append(
                 {
                     "claim": f"learning copes better than Meta's PD at {robust_cm:g} cm",

@@ -347,6 +347,7 @@ def _robustness(rep: _Report, runs: list[analysis.Run]) -> None:
             f"{_f(r['learned_mean'], '.2f')} {_ci(r.get('learned_mean_ci'), '.2f')}",
             _f(r["learned_best"], ".2f"),
             f"{_f(r['pd'], '.2f')} {_ci(r.get('pd_ci'), '.2f')}",
+            r["versus_pd"],
         ]
         for r in rob["rows"]
     ]
@@ -358,12 +359,15 @@ def _robustness(rep: _Report, runs: list[analysis.Run]) -> None:
                 "learned: mean success",
                 "learned: best seed",
                 "PD: success",
+                "learned against PD",
             ],
             rows,
         )
     )
     rep.add(
         "Brackets: 95 % intervals (a bootstrap over the learned seeds; Wilson over the PD's floors). "
+        "Learned against PD: better or worse when the two intervals do not overlap, undecided with "
+        f"fewer than {analysis.MIN_VERDICT_N} learned seeds. "
         f"Largest height coped with (success rate >= {rob['threshold']:.0%}): learned "
         f"{_f(rob['learned_copes_cm'], 'g')} cm, PD {_f(rob['pd_copes_cm'], 'g')} cm. The paper: learning "
         f"copes up to {paper.ROBUSTNESS_CM:g} cm, slightly better than the real robot with its PD controller."
