@@ -284,4 +284,4 @@ def test_a_knee_release_delay_out_of_range_is_refused_at_load(tmp_path: Path) ->
         learning_time_s=0.0,
         learning_runs=0,
     )
-    _refused(path, "knee_release_delay_s must be in")
+    _refused(path, "knee_release_delay_s: must be in")

@@ -121,14 +121,14 @@ def test_a_later_knee_release_changes_the_walk() -> None:
 def test_a_policy_runs_on_board_and_in_c_with_the_knee_release_delay_it_learned_with(tmp_path: Path) -> None:
     path = fresh_policy(tmp_path / "delayed.npz", knee_release_delay_s=0.05)
     policy = load_policy(path)
-    assert policy.gait().knee_release_delay_s == 0.05
+    assert policy.task_spec().gait().knee_release_delay_s == 0.05
     assert policy.walker_settings()["knee_release_delay_s"] == 0.05
     assert OnboardController(policy).gait.knee_release_delay_s == 0.05
     header = export_c(policy, tmp_path / "c").files
     text = next(f for f in header if f.name == "metawalker_policy.h").read_text()
     assert f"MW_KNEE_RELEASE_DELAY_S {(0.05).hex()}" in " ".join(text.split())
     plain = load_policy(fresh_policy(tmp_path / "plain.npz"))
-    assert "knee_release_delay_s" not in plain.walker_settings() and plain.gait() == GaitLogic()
+    assert "knee_release_delay_s" not in plain.walker_settings() and plain.task_spec().gait() == GaitLogic()
 
 
 def test_learn_takes_the_knee_release_delay_from_the_command_line(capsys: pytest.CaptureFixture[str]) -> None:

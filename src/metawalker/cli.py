@@ -137,8 +137,8 @@ def _spec_options(parser: argparse.ArgumentParser, names: Sequence[str], default
         kind = {"float": _positive_float(flags[0]), "int": _positive_int(flags[0]), "str": str}[d["type"]]
         if name == "terrain":
             kind = _terrain
-        elif name in _ZERO_ALLOWED:
-            kind = _non_negative_float(flags[0])
+        elif d["type"] == "float" and d["default"] == 0:
+            kind = _non_negative_float(flags[0])  # a setting whose default is 0 takes 0
         extra = {"problem": {"choices": PROBLEMS}, "work_measure": {"choices": WORK_MEASURES}}.get(name, {})
         parser.add_argument(
             *flags,
@@ -149,9 +149,6 @@ def _spec_options(parser: argparse.ArgumentParser, names: Sequence[str], default
             **extra,
         )
 
-
-_ZERO_ALLOWED = ("knee_release_delay_s",)
-"""Float settings whose default is 0, so a given 0 is not refused."""
 
 _FLAG_ALIASES = {"physics_dt_s": ("--physics-dt",), "torque_limit_nm": ("--torque-limit",)}
 """Older spellings of setting options, still accepted."""

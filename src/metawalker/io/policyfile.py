@@ -69,8 +69,7 @@ from metawalker.configtools import ConfigError, from_dict
 from metawalker.io.files import atomic_path
 from metawalker.learning.qlambda import GreedyPolicy, LearnerParams, QLambdaAgent, WeightInit
 from metawalker.learning.tilecoding import STATE_NAMES, TileCoder, TileCodingConfig, action_tile_coords
-from metawalker.robot.logic import GaitLogic
-from metawalker.task.spec import MAX_KNEE_RELEASE_DELAY_S
+from metawalker.task.spec import MAX_KNEE_RELEASE_DELAY_S, TaskSpec, require_range, setting_docs
 
 FORMAT = "metawalker-policy"
 FORMAT_VERSION = 2
@@ -145,9 +144,10 @@ class Policy:
         delay = {k: self.config[k] for k in ("knee_release_delay_s",) if k in self.config}
         return {"control_hz": self.config["control_hz"], "physics_dt_s": self.config["physics_dt_s"]} | delay
 
-    def gait(self) -> GaitLogic:
-        """The robot logic the policy was learned with (the simulator's defaults, its knee-release delay)."""
-        return GaitLogic(knee_release_delay_s=float(self.config.get("knee_release_delay_s", 0.0)))
+    def task_spec(self) -> TaskSpec:
+        """The task settings the policy was learned with (its problem, rates, limits, robot logic)."""
+        task = {k: self.config[k] for k in setting_docs(TaskSpec) if k in self.config}
+        return from_dict(TaskSpec, task, "policy.config")
 
     def greedy_controller(self) -> GreedyPolicy:
         """A controller that runs the policy greedily (no learning, no exploration)."""
@@ -426,11 +426,7 @@ def check_arrays(meta: dict[str, Any], data: dict[str, np.ndarray]) -> None:
     if not (isinstance(limit, int | float) and 0 < limit <= 100):
         raise ValueError(f"config.torque_limit_nm must be in (0, 100] N m, got {limit!r}")
     delay = config.get("knee_release_delay_s", 0.0)
-    number = isinstance(delay, int | float) and not isinstance(delay, bool)
-    if not (number and 0 <= delay <= MAX_KNEE_RELEASE_DELAY_S):
-        raise ValueError(
-            f"config.knee_release_delay_s must be in [0, {MAX_KNEE_RELEASE_DELAY_S:g}] s, got {delay!r}"
-        )
+    require_range("config.knee_release_delay_s", delay, 0.0, MAX_KNEE_RELEASE_DELAY_S, "s")
     actions = data["actions"]
     if actions.shape != (learner.n_actions,):
         raise ValueError(f"{actions.size} actions, config.learner.n_actions is {learner.n_actions}")

@@ -232,7 +232,7 @@ def export_c(
     :param robot: the robot, for its leg lengths.
     """
     _weight_type(weights)
-    gait = gait if gait is not None else policy.gait()
+    gait = gait if gait is not None else policy.task_spec().gait()
     gait.validate()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -69,7 +69,7 @@ from metawalker.robot.logic import (
     steps_per_control,
 )
 from metawalker.robot.params import META, RobotParams
-from metawalker.task.spec import Outcome, TaskSpec, setting_docs
+from metawalker.task.spec import Outcome
 
 Side = Literal["L", "R"]
 
@@ -125,8 +125,7 @@ class OnboardController:
     ) -> None:
         config = policy.config
         self.policy = policy
-        task = {k: config[k] for k in setting_docs(TaskSpec) if k in config}
-        self.spec = from_dict(TaskSpec, task, "policy.config")
+        self.spec = policy.task_spec()
         self.keep_learning = keep_learning
         self.control_dt_s = 1.0 / float(self.spec.control_hz)
         self.physics_dt_s = float(self.spec.physics_dt_s)
