@@ -327,6 +327,7 @@ def test_reproduce_smoke_writes_every_table_and_plot(tmp_path: Path) -> None:
     results = json.loads((report.parent / "results.json").read_text())
     assert results["table2"]["walk"]["converged"] == 1
     assert "learned against PD" in text
+    assert "m per footstep" in text  # the long runs' gait, beside speed and CoT
     assert [r["versus_pd"] for r in results["robustness"]["rows"]] == ["undecided", "undecided"]  # 1 seed
     # The download candidate was tested under the mix once, and the result is kept.
     (candidate,) = results["download_candidates"]["walk"]["rows"]

@@ -95,7 +95,7 @@ def test_learned_against_pd_per_height_by_non_overlapping_intervals() -> None:
     assert versus_pd({"learned_mean_ci": [0.6, 0.8, 10], "pd_ci": None}) == "undecided"
 
 
-def _long_run(speed_of_min) -> Run:
+def _long_run(speed_of_min, test_time_s=None) -> Run:
     curve = [
         {
             "learning_time_min": t,
@@ -103,6 +103,7 @@ def _long_run(speed_of_min) -> Run:
             "hip_speed_mps": speed_of_min(t),
             "cost_of_transport": 0.1 * speed_of_min(t) / 0.5,
             "return": 100.0,
+            "test_time_s": None if test_time_s is None else test_time_s(t),
         }
         for t in range(1, 901)
     ]
@@ -140,3 +141,18 @@ def test_drift_over_seeds_has_an_interval_and_a_verdict() -> None:
     # Half of each: the interval spans both, so no verdict; too few seeds: none either.
     assert drift_summary(falling[:3] + steady[:3])["cot"]["verdict"] == "undecided"
     assert drift_summary(falling[:2])["cot"]["verdict"] == "undecided"
+
+
+def test_drift_of_the_distance_per_footstep() -> None:
+    # 16 footsteps in 10 s at 0.48 m/s: 0.3 m a footstep; after two hours 0.4 m/s for 15 s: 0.375 m.
+    slower_longer = convergence(
+        _long_run(lambda t: 0.48 if t <= 120 else 0.4, test_time_s=lambda t: 10.0 if t <= 120 else 15.0)
+    )
+    assert slower_longer["one_hour"]["step_m"] == pytest.approx(0.3)
+    assert slower_longer["quarters"][-1]["step_m"] == pytest.approx(0.375)
+    assert slower_longer["drift"]["step"] == pytest.approx(0.25)
+    # The step does not enter the verdict, which is the paper's speed and CoT.
+    summary = drift_summary([slower_longer] * 6)["cot"]
+    assert summary["step"].estimate == pytest.approx(0.25)
+    # Curves written without test times give no step, and say so instead of guessing.
+    assert drift_summary([convergence(_long_run(lambda t: 0.5))] * 6)["cot"]["step"] is None

@@ -94,6 +94,7 @@ def _curve_row(r: dict[str, Any]) -> dict[str, Any]:
         "cost_of_transport": _num(r["cost_of_transport"]),
         "positive_work_cot": _num(r.get("positive_work_cot", "")),
         "return": float(r["return"]),
+        "test_time_s": _num(r.get("test_time_s", "")),
         "ended_by": r["ended_by"],
         "terrain": r.get("terrain", ""),
     }
@@ -445,11 +446,13 @@ DRIFT_TOLERANCE = 0.02
 """A long run shows no drift when its last quarter is within 2 % of its 1 h speed and CoT."""
 
 
-def _window(curve: list[dict], lo: float, hi: float) -> dict[str, Any]:
+def test_window(curve: list[dict], lo: float, hi: float) -> dict[str, Any]:
     """Test-run performance between ``lo`` and ``hi`` minutes of learning (inclusive)."""
     rows = [r for r in curve if lo <= r["learning_time_min"] <= hi]
     walk = [r for r in rows if r["footsteps"] >= FULL_FOOTSTEPS]
     cots = [r["cost_of_transport"] for r in walk if r["cost_of_transport"] is not None]
+    timed = [r for r in walk if r.get("test_time_s") is not None]
+    steps = [r["hip_speed_mps"] * r["test_time_s"] / r["footsteps"] for r in timed]
     return {
         "from_min": lo,
         "to_min": hi,
@@ -457,6 +460,7 @@ def _window(curve: list[dict], lo: float, hi: float) -> dict[str, Any]:
         "walking_fraction": len(walk) / len(rows) if rows else None,
         "speed": statistics.fmean(r["hip_speed_mps"] for r in walk) if walk else None,
         "cot": statistics.fmean(cots) if cots else None,
+        "step_m": statistics.fmean(steps) if steps else None,
         "return": statistics.fmean(r["return"] for r in rows) if rows else None,
     }
 
@@ -470,12 +474,14 @@ def convergence(run: Run) -> dict[str, Any]:
 
     ``drift`` compares the last quarter's walking test runs with those of the
     45th-60th minute (the end of a Table II run): relative change of mean speed
-    and CoT, and whether both are within :data:`DRIFT_TOLERANCE`.
+    and CoT, and whether both are within :data:`DRIFT_TOLERANCE`; and the
+    relative change of the distance per footstep (hip distance of a walking test
+    over its footsteps, m), which says whether the gait itself changed.
     """
     if not run.curve:
         return {"run_id": run.run_id, "quarters": []}
     end = run.curve[-1]["learning_time_min"]
-    quarters = [_window(run.curve, end * k / 4, end * (k + 1) / 4) for k in range(4)]
+    quarters = [test_window(run.curve, end * k / 4, end * (k + 1) / 4) for k in range(4)]
     out: dict[str, Any] = {
         "run_id": run.run_id,
         "problem": run.problem,
@@ -483,7 +489,7 @@ def convergence(run: Run) -> dict[str, Any]:
         "quarters": quarters,
     }
     if end >= 4 * ONE_HOUR_WINDOW_MIN[1]:
-        hour = _window(run.curve, *ONE_HOUR_WINDOW_MIN)
+        hour = test_window(run.curve, *ONE_HOUR_WINDOW_MIN)
         last = quarters[-1]
         speed, cot = _change(last["speed"], hour["speed"]), _change(last["cot"], hour["cot"])
         out["one_hour"] = hour
@@ -494,13 +500,15 @@ def convergence(run: Run) -> dict[str, Any]:
             if speed is None or cot is None
             else abs(speed) <= DRIFT_TOLERANCE and abs(cot) <= DRIFT_TOLERANCE,
             "tolerance": DRIFT_TOLERANCE,
+            "step": _change(last["step_m"], hour["step_m"]),
         }
     return out
 
 
 def drift_summary(convergences: Iterable[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """Per problem, the drift of :func:`convergence` over its seeds: n, and the mean
-    relative change of speed and of CoT with a bootstrap 95 % interval.
+    relative change of speed and of CoT with a bootstrap 95 % interval (``step``: the
+    same for the distance per footstep, None when a run's curve has no test times).
 
     ``verdict``: *no drift* when both intervals lie within :data:`DRIFT_TOLERANCE`,
     *drifts* when either lies wholly outside it, otherwise (and below
@@ -515,6 +523,8 @@ def drift_summary(convergences: Iterable[dict[str, Any]]) -> dict[str, dict[str,
     for problem, drifts in by_problem.items():
         speed = bootstrap_interval([d["speed"] for d in drifts])
         cot = bootstrap_interval([d["cot"] for d in drifts])
+        steps = [d.get("step") for d in drifts]
+        step = None if None in steps else bootstrap_interval(steps)
         tol = DRIFT_TOLERANCE
         if len(drifts) < MIN_VERDICT_N:
             verdict = "undecided"
@@ -524,7 +534,7 @@ def drift_summary(convergences: Iterable[dict[str, Any]]) -> dict[str, dict[str,
             verdict = "drifts"
         else:
             verdict = "undecided"
-        out[problem] = {"n": len(drifts), "speed": speed, "cot": cot, "verdict": verdict}
+        out[problem] = {"n": len(drifts), "speed": speed, "cot": cot, "step": step, "verdict": verdict}
     return out
 
 

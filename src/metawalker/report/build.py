@@ -56,6 +56,11 @@ def _ci(ci: list[float] | None, fmt: str = ".3f") -> str:
     return "" if ci is None else f"[{format(ci[0], fmt)}, {format(ci[1], fmt)}]"
 
 
+def _pct(x: float | None) -> str:
+    """A relative change in percent with its sign, or "-"."""
+    return _f(None if x is None else 100 * x, "+.1f")
+
+
 def _pct_ci(interval: Interval) -> str:
     """``est [low, high]`` of a relative change, in percent."""
     return f"{100 * interval.estimate:+.1f} [{100 * interval.low:+.1f}, {100 * interval.high:+.1f}]"
@@ -453,6 +458,7 @@ def _convergence(rep: _Report, runs: list[analysis.Run]) -> None:
                     _f(q["walking_fraction"], ".2f"),
                     _f(q["speed"]),
                     _f(q["cot"]),
+                    _f(q["step_m"]),
                 ]
             )
     rep.results["convergence"] = data
@@ -462,11 +468,17 @@ def _convergence(rep: _Report, runs: list[analysis.Run]) -> None:
             "n": v["n"],
             "speed": [v["speed"].estimate, v["speed"].low, v["speed"].high],
             "cot": [v["cot"].estimate, v["cot"].low, v["cot"].high],
+            "step": None if v["step"] is None else [v["step"].estimate, v["step"].low, v["step"].high],
             "verdict": v["verdict"],
         }
         for problem, v in summary.items()
     }
-    rep.add(_table(["problem", "quarter", "time", "walking test runs", "speed [m/s]", "CoT"], rows))
+    rep.add(
+        _table(
+            ["problem", "quarter", "time", "walking test runs", "speed [m/s]", "CoT", "m per footstep"],
+            rows,
+        )
+    )
     drift_rows = []
     for r in runs:
         c = data[r.run_id]
@@ -479,8 +491,9 @@ def _convergence(rep: _Report, runs: list[analysis.Run]) -> None:
                 f"{paper.PROBLEM_TITLES.get(r.problem, r.problem)} (seed {r.config.get('seed', '-')})",
                 f"{_f(h['speed'])} / {_f(h['cot'])}",
                 f"{_f(last['speed'])} / {_f(last['cot'])}",
-                _f(None if d["speed"] is None else 100 * d["speed"], "+.1f"),
-                _f(None if d["cot"] is None else 100 * d["cot"], "+.1f"),
+                _pct(d["speed"]),
+                _pct(d["cot"]),
+                _pct(d.get("step")),
                 verdict,
             ]
         )
@@ -493,7 +506,15 @@ def _convergence(rep: _Report, runs: list[analysis.Run]) -> None:
         )
         rep.add(
             _table(
-                ["problem", "1 h speed / CoT", "last quarter speed / CoT", "speed [%]", "CoT [%]", "verdict"],
+                [
+                    "problem",
+                    "1 h speed / CoT",
+                    "last quarter speed / CoT",
+                    "speed [%]",
+                    "CoT [%]",
+                    "distance per footstep [%]",
+                    "verdict",
+                ],
                 drift_rows,
             )
         )
@@ -501,13 +522,14 @@ def _convergence(rep: _Report, runs: list[analysis.Run]) -> None:
         rep.add("Drift over the seeds of each problem: mean relative change [95 % bootstrap interval].")
         rep.add(
             _table(
-                ["problem", "seeds", "speed [%]", "CoT [%]", "verdict"],
+                ["problem", "seeds", "speed [%]", "CoT [%]", "distance per footstep [%]", "verdict"],
                 [
                     [
                         paper.PROBLEM_TITLES.get(problem, problem),
                         str(v["n"]),
                         _pct_ci(v["speed"]),
                         _pct_ci(v["cot"]),
+                        "-" if v["step"] is None else _pct_ci(v["step"]),
                         v["verdict"],
                     ]
                     for problem, v in summary.items()
