@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import mujoco
+import numpy as np
 import pytest
 
 from metawalker.cli import main
@@ -33,6 +34,23 @@ def test_footfall_reports_the_swing_contacts_of_the_falls(capsys: pytest.Capture
     assert contacts["n"] == out["failure_modes"]["toe_stub"] + out["failure_modes"]["bent_knee_touchdown"]
     assert main(argv) == 0
     assert "falls" in capsys.readouterr().out
+
+
+def test_simulate_a_policy_says_how_much_of_its_gait_the_tile_ranges_miss(
+    learned_policy_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["simulate", "--controller", str(learned_policy_file), "--duration", "5"]
+    assert main([*argv, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    shares = out["state_outside_tile_ranges"]
+    assert set(shares) == {*load_policy(learned_policy_file).coder.outside_ranges(np.zeros((1, 6))), "any"}
+    assert 0.0 < shares["any"] < 1.0  # this walker swings its thigh beyond the range
+    assert max(v for k, v in shares.items() if k != "any") <= shares["any"]
+    assert main(argv) == 0
+    assert "clipped states" in capsys.readouterr().out
+    # Controllers without a tile coder have nothing to report.
+    assert main(["simulate", "--controller", "pd", "--duration", "2", "--json"]) == 0
+    assert "state_outside_tile_ranges" not in json.loads(capsys.readouterr().out)
 
 
 def test_simulate_human_summary_and_gif(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

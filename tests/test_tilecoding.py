@@ -104,3 +104,18 @@ def test_bad_shapes_are_refused(kwargs: dict, field: str) -> None:
     with pytest.raises(FieldError) as info:
         TileCodingConfig(**kwargs)
     assert info.value.field == field
+
+
+def test_share_of_states_outside_the_ranges(coder: TileCoder) -> None:
+    inside = _random_states(6, margin=0.01)
+    beyond = inside.copy()
+    beyond[:3, 2] = -0.7  # swing thigh below its range's -0.6 in half the states
+    beyond[0, 5] = 9.5  # and one swing shank rate above its 8.0
+    shares = coder.outside_ranges(beyond)
+    assert shares["swing_thigh_angle"] == 0.5 and shares["swing_shank_rate"] == pytest.approx(1 / 6)
+    assert shares["stance_thigh_angle"] == 0.0 and shares["any"] == 0.5
+    assert coder.outside_ranges(inside)["any"] == 0.0
+    # A range's edge itself is inside (the coder's last tile still tells it apart).
+    assert coder.outside_ranges(np.array([[r[1] for r in DEFAULT_STATE_RANGES]]))["any"] == 0.0
+    with pytest.raises(ValueError, match="no states"):
+        coder.outside_ranges(np.empty((0, 6)))

@@ -230,6 +230,8 @@ def _check_rates(policy: dict[str, Any], given: dict[str, Any], force: bool, com
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from metawalker.runs import make_episode
     from metawalker.sim.stickfigure import GifWriter, StickFigureRenderer, snapshot
     from metawalker.task.episode import Episode, run_episode
@@ -254,14 +256,19 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     every = max(1, round(walker.control_hz / args.fps)) if args.animate else 1
     gif = GifWriter(args.animate, walker.control_hz / every) if args.animate else None
 
+    coder = getattr(controller, "coder", None)  # a learned policy's tile coder
+    states: list[np.ndarray] = []
+
     def record(ep: Episode) -> None:
         w = ep.walker
+        if coder is not None and ep.outcome is None:
+            states.append(w.obs.copy())  # the state the next decision sees
         if renderer is not None and w.control_steps % every == 0:
             label = f"{controller.name}  t = {w.time_s:5.2f} s   footsteps {w.footsteps}"
             gif.add(renderer.draw(snapshot(w, renderer, label)))  # streamed to disk
 
     try:
-        summary = run_episode(episode, controller, on_step=record if renderer else None)
+        summary = run_episode(episode, controller, on_step=record if renderer or coder else None)
     except BaseException:
         if gif is not None:
             gif.abort()
@@ -284,6 +291,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "step_frequency_hz": summary.footsteps / summary.time_s if summary.time_s else 0.0,
         "ended_by": summary.ended_by,
     }
+    if coder is not None:
+        result["state_outside_tile_ranges"] = coder.outside_ranges(np.array(states))
     if gif is not None:
         result["animation"] = str(gif.close())
 
@@ -300,6 +309,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             f"{_fmt(r['positive_work_cost_of_transport'])})",
             f"  ended by           {r['ended_by']}",
         ]
+        if "state_outside_tile_ranges" in r:
+            shares = r["state_outside_tile_ranges"]
+            worst = max((k for k in shares if k != "any"), key=shares.get)
+            lines.append(
+                f"  clipped states     {100 * shares['any']:.1f} % of the decisions outside the tile "
+                f"ranges (most: {worst}, {100 * shares[worst]:.1f} %)"
+            )
         if "animation" in r:
             lines.append(f"  animation          {r['animation']}")
         return "\n".join(lines)

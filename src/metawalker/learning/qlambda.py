@@ -501,6 +501,7 @@ class GreedyPolicy:
 
     def __init__(self, weights: np.ndarray, coder: TileCoder, name: str = "learned") -> None:
         self.name = name
+        self.coder = coder
         self._w = weights
         self._coder_args = coder.kernel_args()
         self._feats = np.zeros((len(coder.actions), coder.n_tilings), dtype=np.int64)

@@ -152,6 +152,22 @@ class TileCoder:
         """Number of tilings."""
         return self.config.n_tilings
 
+    def outside_ranges(self, states: np.ndarray) -> dict[str, float]:
+        """Share of ``states`` (rows of stance/swing states) that lie outside the coder's
+        input ranges: per dimension (keys :data:`STATE_NAMES`) and in any of them (``any``).
+
+        Such a state is clipped to the range's edge, so the coder cannot tell it from others
+        beyond that edge; the share says how much of a gait the ranges miss.
+        """
+        x = np.asarray(states, dtype=np.float64).reshape(-1, len(STATE_NAMES))
+        if len(x) == 0:
+            raise ValueError("outside_ranges: no states given")
+        lo, hi = self.lows[: len(STATE_NAMES)], np.array([r[1] for r in self.config.state_ranges])
+        out = (x < lo) | (x > hi)
+        return {name: float(share) for name, share in zip(STATE_NAMES, out.mean(axis=0), strict=True)} | {
+            "any": float(out.any(axis=1).mean())
+        }
+
     def features(self, state: np.ndarray, action: int) -> np.ndarray:
         """Weight indices of (state, action index), one per tiling."""
         return self.all_features(state)[action].copy()
