@@ -30,6 +30,20 @@ def _tiny(tmp_path: Path, seeds: int = 3, minutes: float = 0.2, name: str = "tin
 
 
 # --------------------------------------------------------------------------- configs
+DOCUMENTED_CONFIGS = sorted((Path(__file__).parents[1] / "docs" / "data").rglob("*.toml"))
+
+
+@pytest.mark.parametrize("path", DOCUMENTED_CONFIGS, ids=lambda p: p.stem)
+def test_the_documented_ablations_load(path: Path) -> None:
+    """Every experiment file the docs cite plans (no stale or misspelled key); an ablation, one
+    change against a baseline, on at least 10 seeds."""
+    tasks, _ = plan([path], "default")
+    learning = [t for t in tasks if t.kind in ("learn", "learn_eval")]
+    assert learning
+    if "one change against" in path.read_text().lower():
+        assert len({t.config.seed for t in learning}) >= 10
+
+
 @pytest.mark.parametrize("name", PAPER_EXPERIMENTS)
 @pytest.mark.parametrize("mode", ["default", "quick", "full"])
 def test_the_paper_configs_load(name: str, mode: str) -> None:
