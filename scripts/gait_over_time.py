@@ -19,7 +19,7 @@ import argparse
 import json
 from pathlib import Path
 
-from metawalker.report.analysis import FULL_FOOTSTEPS, load_runs, test_window
+from metawalker.report.analysis import FULL_FOOTSTEPS, load_runs, window_performance
 from metawalker.report.stats import bootstrap_interval
 
 MEASURES = (
@@ -45,7 +45,7 @@ def _report(label: str, runs: list, windows: list[tuple[float, float]]) -> None:
     pairs = []
     for run in runs:
         walk = [r for r in run.curve if r["footsteps"] >= FULL_FOOTSTEPS]
-        a, b = (test_window(walk, lo, hi) for lo, hi in windows)
+        a, b = (window_performance(walk, lo, hi) for lo, hi in windows)
         if a["speed"] is not None and b["speed"] is not None:
             pairs.append((a, b))
     windows_text = f"minutes {a_lo:g}-{a_hi:g} and {b_lo:g}-{b_hi:g}"

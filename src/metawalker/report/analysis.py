@@ -446,7 +446,7 @@ DRIFT_TOLERANCE = 0.02
 """A long run shows no drift when its last quarter is within 2 % of its 1 h speed and CoT."""
 
 
-def test_window(curve: list[dict], lo: float, hi: float) -> dict[str, Any]:
+def window_performance(curve: list[dict], lo: float, hi: float) -> dict[str, Any]:
     """Test-run performance between ``lo`` and ``hi`` minutes of learning (inclusive)."""
     rows = [r for r in curve if lo <= r["learning_time_min"] <= hi]
     walk = [r for r in rows if r["footsteps"] >= FULL_FOOTSTEPS]
@@ -481,7 +481,7 @@ def convergence(run: Run) -> dict[str, Any]:
     if not run.curve:
         return {"run_id": run.run_id, "quarters": []}
     end = run.curve[-1]["learning_time_min"]
-    quarters = [test_window(run.curve, end * k / 4, end * (k + 1) / 4) for k in range(4)]
+    quarters = [window_performance(run.curve, end * k / 4, end * (k + 1) / 4) for k in range(4)]
     out: dict[str, Any] = {
         "run_id": run.run_id,
         "problem": run.problem,
@@ -489,7 +489,7 @@ def convergence(run: Run) -> dict[str, Any]:
         "quarters": quarters,
     }
     if end >= 4 * ONE_HOUR_WINDOW_MIN[1]:
-        hour = test_window(run.curve, *ONE_HOUR_WINDOW_MIN)
+        hour = window_performance(run.curve, *ONE_HOUR_WINDOW_MIN)
         last = quarters[-1]
         speed, cot = _change(last["speed"], hour["speed"]), _change(last["cot"], hour["cot"])
         out["one_hour"] = hour
