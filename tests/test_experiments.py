@@ -367,3 +367,20 @@ def test_compare_smoke_writes_its_table(tmp_path: Path) -> None:
     assert "| ppo | walk |" in text and "| sac | walk |" in text
     assert (tmp_path / "compare.png").stat().st_size > 10_000
     assert (tmp_path / "compare.csv").read_text().startswith("algorithm,")
+
+
+def test_two_ablations_of_one_kind_keep_their_own_figures(tmp_path: Path) -> None:
+    """Two long-run experiments in one folder: each section shows its own figure, none is overwritten."""
+    files = []
+    for name in ("base", "change"):
+        path = tmp_path / f"{name}.toml"
+        path.write_text(
+            f'[experiment]\nname = "{name}"\nkind = "learning"\nreport = ["long_runs"]\n'
+            f'problems = ["walk"]\nseeds = 1\nminutes = {0.2 if name == "base" else 0.3}\n'
+        )
+        files.append(path)
+    outcome, report = run_experiments(files, "default", tmp_path / "out", LocalBackend(2), progress=False)
+    assert not outcome.failed
+    text = report.read_text()
+    assert "](convergence.png)" in text and "](convergence_change.png)" in text
+    assert (report.parent / "convergence_change.png").stat().st_size > 10_000

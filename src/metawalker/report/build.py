@@ -86,6 +86,15 @@ class _Report:
         self.dir.mkdir(parents=True, exist_ok=True)
         self.parts: list[str] = []
         self.results: dict[str, Any] = {}
+        self.experiment = ""
+        self._figures: set[str] = set()
+
+    def figure_path(self, stem: str) -> Path:
+        """``stem.png`` in the report folder; ``stem_EXPERIMENT.png`` when an earlier
+        experiment of the folder already drew one of that name (two ablations of one kind)."""
+        name = stem if stem not in self._figures else f"{stem}_{self.experiment}"
+        self._figures.add(name)
+        return self.dir / f"{name}.png"
 
     def add(self, text: str) -> None:
         self.parts.append(text.rstrip() + "\n")
@@ -341,7 +350,7 @@ def _robustness(rep: _Report, runs: list[analysis.Run]) -> None:
         rep.add("No finished robustness runs yet.")
         return
     rep.figure(
-        plots.robustness_plot(rob, rep.dir / "robustness.png"),
+        plots.robustness_plot(rob, rep.figure_path("robustness")),
         "Success rate (16 footsteps) on fixed random tile floors: learned walkers, each having "
         "learned on floors of that height, against Meta's PD controller on the same floors.",
     )
@@ -389,7 +398,7 @@ def _ramp(rep: _Report, exp: dict[str, Any], runs: list[analysis.Run]) -> None:
         rep.add("No finished ramp runs yet.")
         return
     rep.figure(
-        plots.ramp_plot(dict(groups), change, rep.dir / "ramp.png"),
+        plots.ramp_plot(dict(groups), change, rep.figure_path("ramp")),
         "Learning curves through the appearance of the ramp (dashed line): mean and 25-75 % band.",
     )
     rows, data = [], {}
@@ -442,7 +451,7 @@ def _convergence(rep: _Report, runs: list[analysis.Run]) -> None:
         rep.add("No finished long runs yet.")
         return
     rep.figure(
-        plots.convergence_plot(runs, rep.dir / "convergence.png"),
+        plots.convergence_plot(runs, rep.figure_path("convergence")),
         "Long learning runs: every test run (dots), footsteps smoothed over 15 tests (line).",
     )
     rows, data = [], {}
@@ -618,7 +627,7 @@ def build_report(out: str | Path) -> Path:
             + (f" ({missing} missing or failed)" if missing else "")
             + "."
         )
-        name = exp["name"]
+        name = rep.experiment = exp["name"]
         sections = exp.get("sections") or REPORT_SECTIONS.get(exp["kind"], ())
         for i, section in enumerate(sections):
             if i and section in SECTION_TITLES:

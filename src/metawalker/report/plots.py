@@ -119,10 +119,16 @@ def ramp_plot(groups: dict[float, list[Run]], change_min: float, path: Path) -> 
 def convergence_plot(runs: list[Run], path: Path) -> Path:
     """Footsteps, speed and cost of transport of the long runs over hours of learning."""
     fig, axes = plt.subplots(3, 1, figsize=(7.0, 7.0), sharex=True)
+    seeds = {p: sum(r.problem == p for r in runs) for p in {r.problem for r in runs}}
+    labelled: set[str] = set()
     for r in runs:
         t = np.array([row["learning_time_min"] for row in r.curve]) / 60.0
         color = COLORS.get(r.problem)
-        label = PROBLEM_TITLES.get(r.problem, r.problem)
+        label = None  # one legend entry a problem, however many seeds
+        if r.problem not in labelled:
+            labelled.add(r.problem)
+            n = seeds[r.problem]
+            label = PROBLEM_TITLES.get(r.problem, r.problem) + (f" ({n} seeds)" if n > 1 else "")
         fs = np.array([row["footsteps"] for row in r.curve], dtype=float)
         walking = fs >= FULL_FOOTSTEPS
         speed = np.where(walking, [row["hip_speed_mps"] for row in r.curve], np.nan)
