@@ -8,11 +8,11 @@ import sys
 from pathlib import Path
 
 import mujoco
-import numpy as np
 import pytest
 
 from metawalker.cli import main
 from metawalker.io.policyfile import load_policy
+from metawalker.learning.tilecoding import STATE_NAMES
 
 SIMULATE_KEYS = {"footsteps", "distance_m", "hip_speed_mps", "cost_of_transport", "ended_by"}
 
@@ -43,7 +43,7 @@ def test_simulate_a_policy_says_how_much_of_its_gait_the_tile_ranges_miss(
     assert main([*argv, "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     shares = out["state_outside_tile_ranges"]
-    assert set(shares) == {*load_policy(learned_policy_file).coder.outside_ranges(np.zeros((1, 6))), "any"}
+    assert set(shares) == {*STATE_NAMES, "any"}
     assert 0.0 < shares["any"] < 1.0  # this walker swings its thigh beyond the range
     assert max(v for k, v in shares.items() if k != "any") <= shares["any"]
     assert main(argv) == 0

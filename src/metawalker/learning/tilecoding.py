@@ -162,7 +162,7 @@ class TileCoder:
         x = np.asarray(states, dtype=np.float64).reshape(-1, len(STATE_NAMES))
         if len(x) == 0:
             raise ValueError("outside_ranges: no states given")
-        lo, hi = self.lows[: len(STATE_NAMES)], np.array([r[1] for r in self.config.state_ranges])
+        lo, hi = np.array(self.config.state_ranges, dtype=np.float64).T
         out = (x < lo) | (x > hi)
         return {name: float(share) for name, share in zip(STATE_NAMES, out.mean(axis=0), strict=True)} | {
             "any": float(out.any(axis=1).mean())

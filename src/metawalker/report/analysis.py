@@ -523,7 +523,7 @@ def drift_summary(convergences: Iterable[dict[str, Any]]) -> dict[str, dict[str,
     for problem, drifts in by_problem.items():
         speed = bootstrap_interval([d["speed"] for d in drifts])
         cot = bootstrap_interval([d["cot"] for d in drifts])
-        steps = [d.get("step") for d in drifts]
+        steps = [d["step"] for d in drifts]
         step = None if None in steps else bootstrap_interval(steps)
         tol = DRIFT_TOLERANCE
         if len(drifts) < MIN_VERDICT_N:

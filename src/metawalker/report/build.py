@@ -502,7 +502,7 @@ def _convergence(rep: _Report, runs: list[analysis.Run]) -> None:
                 f"{_f(last['speed'])} / {_f(last['cot'])}",
                 _pct(d["speed"]),
                 _pct(d["cot"]),
-                _pct(d.get("step")),
+                _pct(d["step"]),
                 verdict,
             ]
         )
