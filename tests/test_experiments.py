@@ -343,6 +343,8 @@ def test_reproduce_smoke_writes_every_table_and_plot(tmp_path: Path) -> None:
     assert "learned against PD" in text
     assert "m per footstep" in text  # the long runs' gait, beside speed and CoT
     assert [r["versus_pd"] for r in results["robustness"]["rows"]] == ["undecided", "undecided"]  # 1 seed
+    # The paper's claims, each with the experiment it was judged on (1 seed: undecided).
+    assert {(c["experiment"], c["verdict"]) for c in results["claims"]} == {("robustness", "undecided")}
     # The download candidate was tested under the mix once, and the result is kept.
     (candidate,) = results["download_candidates"]["walk"]["rows"]
     assert candidate["download_rank"] == 1 and candidate["mix_episodes"] == 2
@@ -370,7 +372,8 @@ def test_compare_smoke_writes_its_table(tmp_path: Path) -> None:
 
 
 def test_two_ablations_of_one_kind_keep_their_own_figures(tmp_path: Path) -> None:
-    """Two long-run experiments in one folder: each section shows its own figure, none is overwritten."""
+    """Two long-run experiments in one folder: each section shows its own figure and its own results,
+    none is overwritten."""
     files = []
     for name in ("base", "change"):
         path = tmp_path / f"{name}.toml"
@@ -384,3 +387,8 @@ def test_two_ablations_of_one_kind_keep_their_own_figures(tmp_path: Path) -> Non
     text = report.read_text()
     assert "](convergence.png)" in text and "](convergence_change.png)" in text
     assert (report.parent / "convergence_change.png").stat().st_size > 10_000
+    # results.json keeps each experiment's own section, the top level the first one's.
+    results = json.loads((report.parent / "results.json").read_text())
+    base, change = (results["experiments"][n]["convergence"] for n in ("base", "change"))
+    assert set(base) != set(change)  # two runs of other minutes: other run ids
+    assert results["convergence"] == base

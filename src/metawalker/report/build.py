@@ -96,6 +96,12 @@ class _Report:
         self._figures.add(name)
         return self.dir / f"{name}.png"
 
+    def put(self, key: str, value: Any) -> None:
+        """Keep ``value`` for ``results.json`` under the current experiment's name, and at the top
+        level under ``key`` for the first experiment of the folder that has that section."""
+        self.results.setdefault("experiments", {}).setdefault(self.experiment, {})[key] = value
+        self.results.setdefault(key, value)
+
     def add(self, text: str) -> None:
         self.parts.append(text.rstrip() + "\n")
 
@@ -163,7 +169,7 @@ def _table2(rep: _Report, runs: list[analysis.Run]) -> None:
     # Several experiments may show Table II; the claims use the one with the most seeds.
     best = rep.results.get("table2", {})
     if sum(t["seeds"] for t in data.values()) >= sum(t["seeds"] for t in best.values()):
-        rep.results["table2"] = data
+        rep.put("table2", data)
     rep.add(
         _table(
             [
@@ -208,7 +214,7 @@ def _learning_speed(rep: _Report, runs: list[analysis.Run]) -> None:
                 str(s["failures"]),
             ]
         )
-    rep.results["learning_speed"] = data
+    rep.put("learning_speed", data)
     rep.add(
         _table(
             [
@@ -263,7 +269,7 @@ def _ranking(rep: _Report, runs: list[analysis.Run], exp: dict[str, Any]) -> Non
             if src.is_file():
                 shutil.copyfile(src, folder / f"rank{r['rank']}-seed{r['seed']}.npz")
         write_json_atomic(folder / "ranking.json", ranked)
-    rep.results["ranking"] = {p: [r["run_id"] for r in v[:BEST_PER_PROBLEM]] for p, v in data.items()}
+    rep.put("ranking", {p: [r["run_id"] for r in v[:BEST_PER_PROBLEM]] for p, v in data.items()})
     rep.add(
         f"The best {BEST_PER_PROBLEM} walkers of each problem are copied to `best/<problem>/` "
         "(policy files, with `ranking.json`): the candidates to download into the robot. Run one "
@@ -301,7 +307,7 @@ def _download_candidates(rep: _Report, runs: list[analysis.Run], exp: dict[str, 
             )
         if problem in analysis.OBJECTIVES and order["complete"]:
             write_json_atomic(rep.out / "best" / problem / "download_candidates.json", order)
-    rep.results["download_candidates"] = data
+    rep.put("download_candidates", data)
     if not rows:
         rep.add("No converged walkers to test yet.")
         return
@@ -345,7 +351,7 @@ def _download_candidates(rep: _Report, runs: list[analysis.Run], exp: dict[str, 
 
 def _robustness(rep: _Report, runs: list[analysis.Run]) -> None:
     rob = analysis.robustness(runs)
-    rep.results["robustness"] = rob
+    rep.put("robustness", rob)
     if not rob["rows"]:
         rep.add("No finished robustness runs yet.")
         return
@@ -423,7 +429,7 @@ def _ramp(rep: _Report, exp: dict[str, Any], runs: list[analysis.Run]) -> None:
                 f"{len(rec)}/{len(walked)}",
             ]
         )
-    rep.results["ramp"] = {str(k): v for k, v in data.items()}
+    rep.put("ramp", {str(k): v for k, v in data.items()})
     rep.add(
         _table(
             [
@@ -470,18 +476,21 @@ def _convergence(rep: _Report, runs: list[analysis.Run]) -> None:
                     _f(q["step_m"]),
                 ]
             )
-    rep.results["convergence"] = data
+    rep.put("convergence", data)
     summary = analysis.drift_summary(data.values())
-    rep.results["drift_summary"] = {
-        problem: {
-            "n": v["n"],
-            "speed": [v["speed"].estimate, v["speed"].low, v["speed"].high],
-            "cot": [v["cot"].estimate, v["cot"].low, v["cot"].high],
-            "step": None if v["step"] is None else [v["step"].estimate, v["step"].low, v["step"].high],
-            "verdict": v["verdict"],
-        }
-        for problem, v in summary.items()
-    }
+    rep.put(
+        "drift_summary",
+        {
+            problem: {
+                "n": v["n"],
+                "speed": [v["speed"].estimate, v["speed"].low, v["speed"].high],
+                "cot": [v["cot"].estimate, v["cot"].low, v["cot"].high],
+                "step": None if v["step"] is None else [v["step"].estimate, v["step"].low, v["step"].high],
+                "verdict": v["verdict"],
+            }
+            for problem, v in summary.items()
+        },
+    )
     rep.add(
         _table(
             ["problem", "quarter", "time", "walking test runs", "speed [m/s]", "CoT", "m per footstep"],
@@ -646,14 +655,18 @@ def build_report(out: str | Path) -> Path:
                 _robustness(rep, runs)
             elif section == "ramp":
                 _ramp(rep, exp, runs)
-    verdicts = analysis.claims(rep.results, paper.TABLE_II, paper.ROBUSTNESS_CM)
+    verdicts = [
+        {**v, "experiment": name}
+        for name, results in rep.results.get("experiments", {}).items()
+        for v in analysis.claims(results, paper.TABLE_II, paper.ROBUSTNESS_CM)
+    ]
     rep.results["claims"] = verdicts
     if verdicts:
         rep.add("\n## The paper's claims\n")
         rep.add(
             _table(
-                ["claim (the paper)", "ours", "95 % interval", "verdict"],
-                [[v["claim"], _f(v["ours"]), _ci(v["ci"]), v["verdict"]] for v in verdicts],
+                ["claim (the paper)", "experiment", "ours", "95 % interval", "verdict"],
+                [[v["claim"], v["experiment"], _f(v["ours"]), _ci(v["ci"]), v["verdict"]] for v in verdicts],
             )
         )
         rep.add(
