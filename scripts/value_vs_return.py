@@ -19,6 +19,7 @@ shows how much of the run's end its values have learned.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 import json
 import statistics
@@ -34,18 +35,7 @@ def walk(path: Path) -> dict:
     """One greedy walk of the policy at ``path``: Q of each decision, its reward, footsteps so far."""
     pol = load_policy(path)
     spec = pol.task_spec()
-    env = MetaEnv(
-        problem=spec.problem,
-        control_hz=spec.control_hz,
-        physics_dt_s=spec.physics_dt_s,
-        max_footsteps=spec.max_footsteps,
-        episode_timeout_s=spec.episode_timeout_s,
-        torque_limit_nm=spec.torque_limit_nm,
-        walk_footstep_reward=spec.walk_footstep_reward,
-        work_measure=spec.work_measure,
-        knee_release_delay_s=spec.knee_release_delay_s,
-        observation="symmetric",
-    )
+    env = MetaEnv(**(dataclasses.asdict(spec) | {"terrain": "flat"}), observation="symmetric")
     obs, info = env.reset(seed=0)
     q, rewards, footsteps = [], [], []
     done = False
