@@ -47,3 +47,39 @@ def test_value_vs_return_command_line(learned_policy_file: Path, tmp_path: Path)
         text=True,
     )
     assert bad.returncode == 2 and "no such policy file" in bad.stderr
+
+
+def test_compare_robustness_pairs_the_seeds(tmp_path: Path) -> None:
+    """Two robustness experiments of one seed each: the change is the difference of their success."""
+    from metawalker.experiments.backends import LocalBackend
+    from metawalker.pipeline import run_experiments
+
+    files = []
+    for name, minutes in (("base", 0.2), ("change", 0.3)):
+        path = tmp_path / f"{name}.toml"
+        path.write_text(
+            f'[experiment]\nname = "{name}"\nkind = "robustness"\nproblems = ["walk"]\nseeds = 1\n'
+            f"minutes = {minutes}\nheights_cm = [1.0]\neval_floors = 2\n"
+        )
+        files.append(path)
+    out = tmp_path / "out"
+    outcome, _ = run_experiments(files, "default", out, LocalBackend(2), progress=False)
+    assert not outcome.failed
+    results = json.loads((out / "report" / "results.json").read_text())
+    rate = {n: results["experiments"][n]["robustness"]["rows"][0]["learned"][0] for n in ("base", "change")}
+    run = subprocess.run(
+        [sys.executable, str(SCRIPTS / "compare_robustness.py"), str(out), "--baseline", "base"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    base_line, change_line = run.stdout.splitlines()
+    assert base_line.startswith("base, 1 cm: 1 seeds") and "against" not in base_line
+    diff = rate["change"] - rate["base"]
+    assert change_line.endswith(f"against base on 1 seeds: {diff:+.3f} [{diff:+.3f}, {diff:+.3f}]")
+    bad = subprocess.run(
+        [sys.executable, str(SCRIPTS / "compare_robustness.py"), str(out), "--baseline", "other"],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2 and "no robustness experiment 'other'" in bad.stderr
