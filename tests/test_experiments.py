@@ -371,6 +371,17 @@ def test_compare_smoke_writes_its_table(tmp_path: Path) -> None:
     assert (tmp_path / "compare.csv").read_text().startswith("algorithm,")
 
 
+def test_results_json_keeps_each_experiment_and_a_top_level(tmp_path: Path) -> None:
+    from metawalker.report.build import _Report
+
+    rep = _Report(tmp_path)
+    for name, value, top in (("a", 1, None), ("b", 2, None), ("c", 3, True), ("d", 4, False)):
+        rep.experiment = name
+        rep.put("table2", value, top=top)
+    assert rep.results["experiments"] == {n: {"table2": v} for n, v in zip("abcd", (1, 2, 3, 4), strict=True)}
+    assert rep.results["table2"] == 3  # the first, unless a later one is asked to replace it
+
+
 def test_two_ablations_of_one_kind_keep_their_own_figures(tmp_path: Path) -> None:
     """Two long-run experiments in one folder: each section shows its own figure and its own results,
     none is overwritten."""

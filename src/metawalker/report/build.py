@@ -96,11 +96,12 @@ class _Report:
         self._figures.add(name)
         return self.dir / f"{name}.png"
 
-    def put(self, key: str, value: Any) -> None:
+    def put(self, key: str, value: Any, top: bool | None = None) -> None:
         """Keep ``value`` for ``results.json`` under the current experiment's name, and at the top
-        level under ``key`` for the first experiment of the folder that has that section."""
+        level under ``key`` when ``top`` (by default: for the first experiment with that section)."""
         self.results.setdefault("experiments", {}).setdefault(self.experiment, {})[key] = value
-        self.results.setdefault(key, value)
+        if top or (top is None and key not in self.results):
+            self.results[key] = value
 
     def add(self, text: str) -> None:
         self.parts.append(text.rstrip() + "\n")
@@ -166,10 +167,11 @@ def _table2(rep: _Report, runs: list[analysis.Run]) -> None:
                 f"{_f(t['avg_cot_positive'])} / {_f(t['min_cot_positive'])}",
             ]
         )
-    # Several experiments may show Table II; the claims use the one with the most seeds.
+    # Several experiments may show Table II; the top level keeps the one with the most seeds.
     best = rep.results.get("table2", {})
-    if sum(t["seeds"] for t in data.values()) >= sum(t["seeds"] for t in best.values()):
-        rep.put("table2", data)
+    rep.put(
+        "table2", data, top=sum(t["seeds"] for t in data.values()) >= sum(t["seeds"] for t in best.values())
+    )
     rep.add(
         _table(
             [
