@@ -28,21 +28,21 @@ from pathlib import Path
 import numpy as np
 
 from metawalker.envs.meta import MetaEnv
-from metawalker.io.policyfile import load_policy
+from metawalker.io.policyfile import PolicyFileError, load_policy
 
 
 def walk(path: Path) -> dict:
     """One greedy walk of the policy at ``path``: Q of each decision, its reward, footsteps so far."""
     pol = load_policy(path)
+    greedy = pol.greedy_controller()  # the test runs' own choice of action, ties included
     spec = pol.task_spec()
     env = MetaEnv(**(dataclasses.asdict(spec) | {"terrain": "flat"}), observation="symmetric")
     obs, info = env.reset(seed=0)
     q, rewards, footsteps = [], [], []
     done = False
     while not done:
-        values = pol.coder.q_values(pol.weights, obs)
-        a = int(np.argmax(values))
-        q.append(float(values[a]))
+        a = greedy.action(obs)
+        q.append(float(pol.coder.q_values(pol.weights, obs)[a]))
         footsteps.append(info["footsteps"])
         obs, r, terminated, truncated, info = env.step(np.array([pol.coder.actions[a]]))
         rewards.append(float(r))
@@ -72,7 +72,10 @@ def main() -> None:
         path = p / "policy.npz" if p.is_dir() else p
         if not path.is_file():
             parser.error(f"{path}: no such policy file")
-        w = walk(path)
+        try:
+            w = walk(path)
+        except PolicyFileError as exc:
+            parser.error(str(exc))
         edges = np.linspace(0, w["max_footsteps"], args.bins + 1)
         over = w["q"] - w["return_after"]
         by_bin = []

@@ -47,6 +47,13 @@ def test_value_vs_return_command_line(learned_policy_file: Path, tmp_path: Path)
         text=True,
     )
     assert bad.returncode == 2 and "no such policy file" in bad.stderr
+    (tmp_path / "junk.npz").write_bytes(b"not a policy")
+    junk = subprocess.run(
+        [sys.executable, str(SCRIPTS / "value_vs_return.py"), str(tmp_path / "junk.npz")],
+        capture_output=True,
+        text=True,
+    )
+    assert junk.returncode == 2 and "not a readable policy file" in junk.stderr
 
 
 def test_compare_robustness_pairs_the_seeds(tmp_path: Path) -> None:
