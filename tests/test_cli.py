@@ -148,6 +148,15 @@ def test_learn_writes_its_folder_and_prints_json(tmp_path: Path, capsys: pytest.
     assert policy.config["seed"] == 10 and policy.init.seed == 9
 
 
+def test_learn_summary_names_the_runs_footstep_count(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["learn", "--minutes", "0.2", "--max-footsteps", "4", "--quiet", "--out", str(tmp_path / "r")]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "first 4-footstep test run" in out and "16-footstep" not in out
+
+
 @pytest.mark.parametrize(
     "argv",
     [

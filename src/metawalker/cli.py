@@ -684,6 +684,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
         )
     bar.close()
     summary = dict(result.summary, out=str(out))
+    steps = result.config.max_footsteps
 
     def human(r: dict[str, Any]) -> str:
         f = r["final"]
@@ -696,7 +697,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
                 + f": {r['learning_time_min']:.1f} simulated "
                 f"minutes, {r['learning_runs']} learning runs, {r['test_runs']} test runs"
                 + (" (interrupted)" if r["interrupted"] else ""),
-                f"  first 16-footstep test run  {walk}",
+                f"  {f'first {steps}-footstep test run':<28}{walk}",
                 f"  final test run              {f['footsteps']} footsteps, {f['hip_speed_mps']:.3f} m/s, "
                 f"CoT {cot}, ended by {f['ended_by']}",
                 f"  speed                       {r['real_time_factor']:.0f}x real time "
