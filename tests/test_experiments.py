@@ -341,6 +341,7 @@ def test_reproduce_smoke_writes_every_table_and_plot(tmp_path: Path) -> None:
     results = json.loads((report.parent / "results.json").read_text())
     assert results["table2"]["walk"]["converged"] == 1
     assert "learned against PD" in text
+    assert "| long walk |" in text  # the download candidates' uncapped walk
     assert "m per footstep" in text  # the long runs' gait, beside speed and CoT
     assert [r["versus_pd"] for r in results["robustness"]["rows"]] == ["undecided", "undecided"]  # 1 seed
     # The paper's claims, each with the experiment it was judged on (1 seed: undecided).
@@ -348,6 +349,7 @@ def test_reproduce_smoke_writes_every_table_and_plot(tmp_path: Path) -> None:
     # The download candidate was tested under the mix once, and the result is kept.
     (candidate,) = results["download_candidates"]["walk"]["rows"]
     assert candidate["download_rank"] == 1 and candidate["mix_episodes"] == 2
+    assert candidate["long_walk_seconds"] == 60.0 and isinstance(candidate["long_walk_all"], bool)
     assert (tmp_path / "transfer" / f"{candidate['run_id']}.json").is_file()
     assert (tmp_path / "best" / "walk" / "download_candidates.json").is_file()
     assert pending_candidates(tmp_path) == []

@@ -284,3 +284,37 @@ def test_download_order_ranks_by_success_under_the_mix_and_compares_the_rankings
     partial = download_order(ranked, [_evaluation(9), None, _evaluation(1)])
     assert not partial["complete"] and partial["kendall_tau"] is None
     assert [r["download_rank"] for r in partial["rows"]] == [None, None, None]
+
+
+def test_a_candidate_that_falls_in_its_long_walk_is_downloaded_last() -> None:
+    from metawalker.report.analysis import download_order
+
+    ranked = [{"run_id": f"r{i}", "seed": i, "rank": i, "speed": 0.5, "cot": 0.1} for i in (1, 2, 3)]
+    evs = [_evaluation(3), _evaluation(9), _evaluation(5)]
+    for ev, walked in zip(evs, (True, False, True), strict=True):
+        ev["long_walk"] = {
+            "seconds": 60.0,
+            "footsteps": 90 if walked else 21,
+            "time_s": 60.0 if walked else 16.6,
+        }
+        ev["long_walk"]["walked_all"] = walked
+    order = download_order(ranked, evs)
+    # r2 is the most likely to walk under the mix but falls in the long walk.
+    assert [r["run_id"] for r in order["rows"]] == ["r3", "r1", "r2"]
+    assert order["rows"][2]["long_walk_footsteps"] == 21 and order["rows"][2]["long_walk_all"] is False
+    # The rankings' agreement is still that of the mix.
+    assert order["nominal_first_is_best"] is False
+
+
+def test_the_long_walk_has_no_footstep_limit() -> None:
+    r = evaluate(
+        PDController(), SPEC, TransferSettings(episodes=1, conditions=("nominal",), long_walk_s=15.0)
+    )
+    walk = r["long_walk"]
+    assert walk["walked_all"] and walk["ended_by"] == "timeout" and walk["time_s"] == pytest.approx(15.0)
+    assert walk["footsteps"] > r["conditions"][0]["episodes"] * 16  # past the test runs' limit
+    assert "long_walk" not in evaluate(
+        PDController(), SPEC, TransferSettings(episodes=1, conditions=("nominal",))
+    )
+    with pytest.raises(FieldError, match="long_walk_s"):
+        TransferSettings(long_walk_s=-1.0)

@@ -22,6 +22,7 @@ are the same.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import zlib
 from dataclasses import dataclass
@@ -37,7 +38,7 @@ from metawalker.io.files import read_json, write_json_atomic
 from metawalker.io.policyfile import Policy, load_policy
 from metawalker.task.episode import Controller
 from metawalker.task.perturbations import CONDITIONS, MIX, Perturbations, PerturbedEpisodes, condition
-from metawalker.task.spec import TaskSpec
+from metawalker.task.spec import MAX_EPISODE_S, MAX_FOOTSTEPS, TaskSpec, require_range
 
 DEFAULT_EPISODES = 100
 """Episodes per perturbed condition of ``metawalker transfer``."""
@@ -47,6 +48,8 @@ TRANSFER_FOLDER = "transfer"
 """Where a results folder keeps its candidates' transfer evaluations."""
 CANDIDATE_CONDITIONS = ("nominal", "mix")
 """What a download candidate is evaluated under."""
+CANDIDATE_LONG_WALK_S = 60.0
+"""A download candidate's walk with no footstep limit (s): a walker that falls in it is downloaded last."""
 
 
 @dataclass(frozen=True)
@@ -58,12 +61,15 @@ class TransferSettings:
     :param seed: seed of the drawn robots and their noise.
     :param conditions: the conditions, names from :data:`~metawalker.task.perturbations.CONDITIONS`.
     :param perturbations: the magnitudes (the mix; each single perturbation uses its part).
+    :param long_walk_s: after the conditions, one walk of the nominal robot this long with no
+        footstep limit (s; 0: none): whether the walker keeps walking past the test runs' end.
     """
 
     episodes: int = DEFAULT_EPISODES
     seed: int = 0
     conditions: tuple[str, ...] = CONDITIONS
     perturbations: Perturbations = MIX
+    long_walk_s: float = 0.0
 
     def __post_init__(self) -> None:
         if isinstance(self.episodes, bool) or not isinstance(self.episodes, int):
@@ -79,6 +85,7 @@ class TransferSettings:
                 raise FieldError("conditions", f"unknown condition {name!r}: use {', '.join(CONDITIONS)}")
         if len(set(self.conditions)) != len(self.conditions):
             raise FieldError("conditions", f"names one twice: {', '.join(self.conditions)}")
+        require_range("long_walk_s", self.long_walk_s, 0.0, MAX_EPISODE_S, "s")
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form (the record of what was evaluated)."""
@@ -140,6 +147,24 @@ def evaluate_condition(
     }
 
 
+def long_walk(controller: Controller, spec: TaskSpec, seconds: float) -> dict[str, Any]:
+    """``controller`` on the nominal robot for ``seconds`` (s) with no footstep limit: its footsteps,
+    how long it walked (s), what ended the walk (``timeout``: it walked all of it), speed (m/s) and CoT."""
+    walk_spec = dataclasses.replace(spec, max_footsteps=MAX_FOOTSTEPS, episode_timeout_s=seconds)
+    robots = PerturbedEpisodes(walk_spec, condition("nominal", MIX))
+    draw_rng, noise_rng = episode_generators(0, "nominal", 0)
+    s = robots.run(controller, robots.draw(draw_rng), noise_rng)
+    return {
+        "seconds": seconds,
+        "footsteps": s.footsteps,
+        "time_s": s.time_s,
+        "ended_by": s.ended_by,
+        "walked_all": s.ended_by == "timeout",
+        "speed_mps": s.hip_speed_mps,
+        "cost_of_transport": s.cost_of_transport,
+    }
+
+
 def evaluate(
     controller: Controller,
     spec: TaskSpec,
@@ -153,13 +178,16 @@ def evaluate(
         rows.append(evaluate_condition(controller, spec, name, settings))
         if progress is not None:
             progress(name)
-    return {
+    result = {
         "controller": controller.name,
         "control_hz": spec.control_hz,
         "max_footsteps": spec.max_footsteps,
         "settings": settings.to_dict(),
         "conditions": rows,
     }
+    if settings.long_walk_s > 0.0:
+        result["long_walk"] = long_walk(controller, spec, settings.long_walk_s)
+    return result
 
 
 def file_sha256(path: Path) -> str:
@@ -217,6 +245,7 @@ def candidate_settings(experiment: dict[str, Any]) -> tuple[int, TransferSetting
         episodes=int(experiment.get("transfer_episodes", Experiment.transfer_episodes)),
         seed=int(experiment.get("transfer_seed", Experiment.transfer_seed)),
         conditions=CANDIDATE_CONDITIONS,
+        long_walk_s=CANDIDATE_LONG_WALK_S,
     )
     return top, settings
 
@@ -235,5 +264,6 @@ __all__ = [
     "evaluate",
     "evaluate_candidate",
     "evaluate_condition",
+    "long_walk",
     "policy_spec",
 ]

@@ -261,10 +261,13 @@ def candidates(runs: list[Run], top: int) -> dict[str, list[dict[str, Any]]]:
 def download_order(ranked: list[dict[str, Any]], evaluations: list[dict[str, Any] | None]) -> dict[str, Any]:
     """Candidates (nominal ranking rows) reordered by success under the mix (``evaluations``, same order).
 
-    Returns the rows (``download_rank``, ``nominal_rank``, the mix's successes, rate and
-    Wilson interval, speed and CoT of the successes), Kendall's tau-b between the nominal
-    order and the mix success, and whether the nominal first is also first (``None``
-    when a candidate has no evaluation).
+    A candidate whose evaluation has a long walk (:func:`metawalker.experiments.transfer.long_walk`)
+    that ended before its time comes after every one that walked all of it, whatever its
+    success under the mix: on the robot a walker must keep walking past the test runs' 16
+    footsteps. Returns the rows (``download_rank``, ``nominal_rank``, the mix's successes,
+    rate and Wilson interval, speed and CoT of the successes, the long walk's footsteps and
+    seconds), Kendall's tau-b between the nominal order and the mix success, and whether the
+    nominal first is also first (``None`` when a candidate has no evaluation).
     """
     rows = []
     for r, ev in zip(ranked, evaluations, strict=True):
@@ -286,10 +289,20 @@ def download_order(ranked: list[dict[str, Any]], evaluations: list[dict[str, Any
                 "mix_speed": mix["speed_mps"],
                 "mix_cot": mix["cost_of_transport"],
             }
+        walk = None if ev is None else ev.get("long_walk")
+        if walk is not None:
+            row |= {
+                "long_walk_footsteps": walk["footsteps"],
+                "long_walk_time_s": walk["time_s"],
+                "long_walk_seconds": walk["seconds"],
+                "long_walk_all": walk["walked_all"],
+            }
         rows.append(row)
     complete = all("mix_success" in row for row in rows)
     if complete:
-        rows.sort(key=lambda row: (-row["mix_success"], row["nominal_rank"]))
+        rows.sort(
+            key=lambda row: (not row.get("long_walk_all", True), -row["mix_success"], row["nominal_rank"])
+        )
     for i, row in enumerate(rows, 1):
         row["download_rank"] = i if complete else None
     tau = first_agrees = None

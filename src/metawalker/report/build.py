@@ -280,6 +280,14 @@ def _ranking(rep: _Report, runs: list[analysis.Run], exp: dict[str, Any]) -> Non
     _download_candidates(rep, runs, exp)
 
 
+def _long_walk(row: dict[str, Any]) -> str:
+    """A candidate's long walk for the table: its footsteps, and when it fell if it did."""
+    if "long_walk_all" not in row:
+        return "-"
+    steps = f"{row['long_walk_footsteps']} footsteps"
+    return steps if row["long_walk_all"] else f"fell after {steps}, {row['long_walk_time_s']:.1f} s"
+
+
 def _download_candidates(rep: _Report, runs: list[analysis.Run], exp: dict[str, Any]) -> None:
     top, settings = candidate_settings(exp.get("experiment", {}))
     if top == 0:
@@ -305,6 +313,7 @@ def _download_candidates(rep: _Report, runs: list[analysis.Run], exp: dict[str, 
                     else "-",
                     f"{_f(r['speed'])} / {_f(r.get('mix_speed'))}",
                     f"{_f(r['cot'])} / {_f(r.get('mix_cot'))}",
+                    _long_walk(r),
                 ]
             )
         if problem in analysis.OBJECTIVES and order["complete"]:
@@ -324,6 +333,7 @@ def _download_candidates(rep: _Report, runs: list[analysis.Run], exp: dict[str, 
                 "walks under the mix [95 %]",
                 "speed [m/s] nominal / mix",
                 "CoT nominal / mix",
+                "long walk",
             ],
             rows,
         )
@@ -336,6 +346,9 @@ def _download_candidates(rep: _Report, runs: list[analysis.Run], exp: dict[str, 
         f"{settings.episodes} robots drawn from the transfer mix (seed {settings.seed}: every perturbation "
         "of `metawalker transfer` at once, see docs/experiments.md), ranked by how often they walk 16 "
         "footsteps there; speed and CoT under the mix are the means over the walks that succeeded. "
+        f"Each also walks the nominal robot for {settings.long_walk_s:g} s with no footstep limit "
+        "(long walk: its footsteps, or when it fell); one that falls there is ranked after all that "
+        "keep walking. "
     )
     if ordered:
         text += (
