@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
@@ -56,11 +57,13 @@ def test_value_vs_return_command_line(learned_policy_file: Path, tmp_path: Path)
     assert junk.returncode == 2 and "not a readable policy file" in junk.stderr
 
 
-def test_compare_robustness_pairs_the_seeds(tmp_path: Path) -> None:
-    """Two robustness experiments of one seed each: the change is the difference of their success."""
+@pytest.fixture(scope="module")
+def two_robustness_experiments(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A results folder with two robustness experiments of one seed each, 2 evaluation floors."""
     from metawalker.experiments.backends import LocalBackend
     from metawalker.pipeline import run_experiments
 
+    tmp_path = tmp_path_factory.mktemp("robustness")
     files = []
     for name, minutes in (("base", 0.2), ("change", 0.3)):
         path = tmp_path / f"{name}.toml"
@@ -72,6 +75,12 @@ def test_compare_robustness_pairs_the_seeds(tmp_path: Path) -> None:
     out = tmp_path / "out"
     outcome, _ = run_experiments(files, "default", out, LocalBackend(2), progress=False)
     assert not outcome.failed
+    return out
+
+
+def test_compare_robustness_pairs_the_seeds(two_robustness_experiments: Path) -> None:
+    """Two robustness experiments of one seed each: the change is the difference of their success."""
+    out = two_robustness_experiments
     results = json.loads((out / "report" / "results.json").read_text())
     rate = {n: results["experiments"][n]["robustness"]["rows"][0]["learned"][0] for n in ("base", "change")}
     run = subprocess.run(
@@ -89,4 +98,43 @@ def test_compare_robustness_pairs_the_seeds(tmp_path: Path) -> None:
         capture_output=True,
         text=True,
     )
+    assert bad.returncode == 2 and "no robustness experiment 'other'" in bad.stderr
+
+
+def test_more_floors_two_way_interval_known_cases() -> None:
+    two_way = _script("more_floors").two_way_interval
+    assert two_way(np.ones((3, 5))) == (1.0, 1.0, 1.0)
+    assert two_way(np.ones((3, 5)), np.zeros(5)) == (1.0, 1.0, 1.0)
+    # Every seed the same, floors half and half: the floors' sampling alone sets the interval,
+    # that of a mean of 200 fair coins, about +-0.069.
+    half = np.tile(np.r_[np.ones(100), np.zeros(100)], (4, 1))
+    est, low, high = two_way(half)
+    assert (
+        est == 0.5
+        and low == pytest.approx(0.5 - 0.069, abs=0.012)
+        and high == pytest.approx(0.569, abs=0.012)
+    )
+    # The same floors for the PD: learned - PD is exactly 0 in every resample.
+    assert two_way(half, half[0]) == (0.0, 0.0, 0.0)
+
+
+def test_more_floors_repeats_the_evaluation_and_adds_floors(two_robustness_experiments: Path) -> None:
+    out = two_robustness_experiments
+    cmd = [sys.executable, str(SCRIPTS / "more_floors.py"), str(out), "--floors", "3", "--json"]
+    run = subprocess.run([*cmd, "--baseline", "base"], capture_output=True, text=True, check=True)
+    rows = {r["experiment"]: r for r in map(json.loads, run.stdout.splitlines())}
+    assert set(rows) == {"base", "change"} and rows["base"]["floors"] == 3
+    assert "against_baseline" in rows["change"] and "against_baseline" not in rows["base"]
+    kept = sorted((out / "floors3-seed1000").glob("*.json"))
+    assert len(kept) == 3  # two learned walkers and the PD (one run shared by both experiments)
+    for path in kept:
+        more = json.loads(path.read_text())
+        first = json.loads((out / "runs" / path.stem / "evaluation.json").read_text())
+        assert len(more["runs"]) == 3 and more["runs"][:2] == first["runs"]
+    pd = json.loads(next(p for p in kept if p.name.startswith("pd-")).read_text())
+    assert rows["base"]["pd"][0] == pytest.approx(pd["success_rate"])
+    # A second call tests nothing again and prints the same.
+    again = subprocess.run([*cmd, "--baseline", "base"], capture_output=True, text=True, check=True)
+    assert again.stdout == run.stdout and "testing" not in again.stderr
+    bad = subprocess.run([*cmd, "--experiments", "other"], capture_output=True, text=True)
     assert bad.returncode == 2 and "no robustness experiment 'other'" in bad.stderr
