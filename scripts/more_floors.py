@@ -9,6 +9,7 @@ come first: their outcomes are checked against ``evaluation.json``), then
 reports per experiment and tile height::
 
     python scripts/more_floors.py DIR --floors 200 [--workers 2] [--baseline NAME] [--experiments NAME ...]
+        [--heights CM ...]
 
 * the learned walkers' mean success, with a 95 % bootstrap interval that
   resamples seeds and floors independently (both are samples);
@@ -93,6 +94,9 @@ def main() -> None:
     parser.add_argument(
         "--experiments", nargs="+", metavar="NAME", help="only these experiments (default: all)"
     )
+    parser.add_argument(
+        "--heights", nargs="+", type=float, metavar="CM", help="only these tile heights (cm; default: all)"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object per experiment and height")
     args = parser.parse_args()
     if args.floors < 1 or args.workers < 1:
@@ -119,8 +123,13 @@ def main() -> None:
         seed = int(e["experiment"]["eval_seed"])
         for rid in e["run_ids"]:
             folder = args.results / "runs" / rid
-            if (folder / "evaluation.json").is_file():
+            if not (folder / "evaluation.json").is_file():
+                continue
+            height = json.loads((folder / "task.json").read_text())["params"]["height_cm"]
+            if args.heights is None or any(abs(height - h) < 1e-9 for h in args.heights):
                 todo[(rid, seed)] = folder
+    if not todo:
+        parser.error(f"no finished robustness runs to test in {args.results} (experiments or heights)")
     cache: dict[tuple[str, int], dict[str, Any]] = {}
     missing = []
     for (rid, seed), folder in todo.items():

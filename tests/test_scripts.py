@@ -138,3 +138,5 @@ def test_more_floors_repeats_the_evaluation_and_adds_floors(two_robustness_exper
     assert again.stdout == run.stdout and "testing" not in again.stderr
     bad = subprocess.run([*cmd, "--experiments", "other"], capture_output=True, text=True)
     assert bad.returncode == 2 and "no robustness experiment 'other'" in bad.stderr
+    none = subprocess.run([*cmd, "--heights", "0.5"], capture_output=True, text=True)
+    assert none.returncode == 2 and "no finished robustness runs to test" in none.stderr
