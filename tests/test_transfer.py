@@ -318,3 +318,12 @@ def test_the_long_walk_has_no_footstep_limit() -> None:
     )
     with pytest.raises(FieldError, match="long_walk_s"):
         TransferSettings(long_walk_s=-1.0)
+
+
+def test_the_candidates_text_gives_the_success_rates_precision_for_its_episodes() -> None:
+    from metawalker.report.build import _half_width
+
+    # Wilson at 1/2: about 0.98 / sqrt(n) for large n.
+    assert _half_width(20) == pytest.approx(0.20, abs=0.005)
+    assert _half_width(50) == pytest.approx(0.134, abs=0.005)
+    assert _half_width(1000) == pytest.approx(0.98 / math.sqrt(1000), abs=0.001)

@@ -26,7 +26,7 @@ from metawalker.experiments.transfer import cached_candidate, candidate_settings
 from metawalker.io.files import read_json, write_json_atomic, write_text_atomic
 from metawalker.io.store import FolderBusyError, ResultsStore, folder_lock
 from metawalker.report import analysis, paper, plots
-from metawalker.report.stats import Interval
+from metawalker.report.stats import Interval, wilson_interval
 
 BEST_PER_PROBLEM = 3
 
@@ -280,6 +280,12 @@ def _ranking(rep: _Report, runs: list[analysis.Run], exp: dict[str, Any]) -> Non
     _download_candidates(rep, runs, exp)
 
 
+def _half_width(n: int) -> float:
+    """Half the width of the 95 % Wilson interval of a success rate of one half in ``n`` trials."""
+    ci = wilson_interval(n // 2, n)
+    return 0.0 if ci is None else (ci.high - ci.low) / 2
+
+
 def _long_walk(row: dict[str, Any]) -> str:
     """A candidate's long walk for the table: its footsteps, and when it fell if it did."""
     if "long_walk_all" not in row:
@@ -355,7 +361,8 @@ def _download_candidates(rep: _Report, runs: list[analysis.Run], exp: dict[str, 
             f"The nominal first is also the most likely to walk under the mix in {agree} of {len(ordered)} "
             f"problems; Kendall's tau-b between the nominal order and the success under the mix: {taus} "
             f"(+1: the same order, -1: reversed). With {settings.episodes} episodes a success rate is known "
-            "to about +-0.2, so only large differences order the candidates."
+            f"to about +-{_half_width(settings.episodes):.2f}, so only large differences order the "
+            "candidates."
         )
     elif not missing:
         text += "With one candidate per problem there are no two rankings to compare."
