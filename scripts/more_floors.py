@@ -5,21 +5,24 @@ A robustness experiment tests each learned walker and Meta's PD on
 success rate then has an interval of about +-0.17). This script takes the
 finished runs of a results folder and tests the same controllers on the first
 ``--floors`` floors of the same evaluation seed (the experiment's own floors
-come first: their outcomes are checked against ``evaluation.json``), then
-reports per experiment and tile height::
+come first: their outcomes must repeat ``evaluation.json``), then reports per
+experiment and tile height::
 
-    python scripts/more_floors.py DIR --floors 200 [--workers 2] [--baseline NAME] [--experiments NAME ...]
-        [--heights CM ...]
+    python scripts/more_floors.py DIR --floors 200 [--workers 2] [--baseline NAME]
+        [--experiments NAME ...] [--heights CM ...] [--json]
 
 * the learned walkers' mean success, with a 95 % bootstrap interval that
-  resamples seeds and floors independently (both are samples);
+  resamples seeds and floors independently (both are samples;
+  :func:`metawalker.report.stats.two_way_bootstrap_interval`);
 * the PD's success rate with its Wilson interval;
-* learned minus PD on the same floors (the same two-way bootstrap);
+* learned minus PD on the same floors (the same two-way bootstrap, paired on
+  the floors);
 * with ``--baseline``: each experiment's change of mean success against the
-  baseline's, paired over seeds and floors.
+  baseline's, paired over the seeds both have and the floors (when both were
+  evaluated on the same floors).
 
-Outcomes are kept in ``DIR/floors<N>-seed<S>/<run_id>.json``, so a second call
-only tests what is new.
+Outcomes are kept in ``DIR/floors<N>-seed<S>/<run_id>.json`` with the policy
+file's SHA-256, so a second call tests only what is new or changed.
 """
 
 from __future__ import annotations
@@ -28,61 +31,76 @@ import argparse
 import json
 import sys
 from collections import defaultdict
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from metawalker import __version__
+from metawalker.experiments.config import MAX_EVAL_FLOORS
+from metawalker.experiments.transfer import file_sha256
 from metawalker.io.files import write_json_atomic
+from metawalker.report.analysis import Run, load_runs
+from metawalker.report.stats import Interval, two_way_bootstrap_interval, wilson_interval
 
-RESAMPLES = 10_000
+FEW_SEEDS = 5
+"""Below this many seeds a bootstrap over seeds says little; the script warns."""
+
+
+def _digest(run: Run) -> str | None:
+    """SHA-256 of a learned walker's policy file (``None`` for the PD)."""
+    return file_sha256(run.folder / "policy.npz") if run.kind == "learn_eval" else None
 
 
 def evaluate(folder: Path, floors: int, seed: int) -> dict[str, Any]:
-    """Test one finished ``learn_eval`` or ``pd_eval`` run's controller on ``floors`` floors."""
-    from metawalker.control.pd import PDController
-    from metawalker.experiments.tasks import Task, evaluate_on_floors
-    from metawalker.io.policyfile import load_policy
+    """Test one finished ``learn_eval`` or ``pd_eval`` run's controller on ``floors`` floors of ``seed``."""
+    from metawalker.experiments.tasks import Task, evaluate_on_floors, evaluated_controller
 
     task = Task.from_dict(json.loads((folder / "task.json").read_text()))
-    if task.kind == "learn_eval":
-        controller = load_policy(folder / "policy.npz").greedy_controller()
-    else:
-        controller = PDController()
+    controller = evaluated_controller(task, folder)
     ev = evaluate_on_floors(controller, task.config, task.params["height_cm"] / 100.0, floors, seed)
-    return {"run_id": task.run_id, "kind": task.kind, "seed": task.config.seed} | ev
+    digest = file_sha256(folder / "policy.npz") if task.kind == "learn_eval" else None
+    return {
+        "run_id": task.run_id,
+        "kind": task.kind,
+        "seed": task.config.seed,
+        "policy_sha256": digest,
+        "metawalker": __version__,
+    } | ev
 
 
-def _check_nested(run_id: str, new: dict[str, Any], old: dict[str, Any]) -> None:
-    """The experiment's own floors are the first ones: their outcomes must be the same."""
-    n = min(len(old["runs"]), len(new["runs"]))
-    if [r["footsteps"] for r in old["runs"][:n]] != [r["footsteps"] for r in new["runs"][:n]]:
-        raise SystemExit(
-            f"{run_id}: the first {n} floors do not repeat the run's evaluation.json: the results "
-            "folder was made by another model or version; evaluate it with that version"
-        )
+def repeats_evaluation(new: dict[str, Any], old: dict[str, Any]) -> bool:
+    """Whether the first floors of ``new`` give the outcomes of the run's own ``evaluation.json``."""
+    n = len(old["runs"])
+    return len(new["runs"]) >= n and [r["footsteps"] for r in new["runs"][:n]] == [
+        r["footsteps"] for r in old["runs"]
+    ]
 
 
-def two_way_interval(
-    learned: np.ndarray, pd: np.ndarray | None = None, *, seed: int = 0
-) -> tuple[float, float, float]:
-    """Mean of ``learned`` (seeds x floors, 0/1), minus the mean of ``pd`` (floors) if given,
-    with a 95 % percentile bootstrap that resamples seeds and floors independently."""
-    rng = np.random.default_rng(seed)
-    s, f = learned.shape
-    est = learned.mean() - (0.0 if pd is None else pd.mean())
-    stats = np.empty(RESAMPLES)
-    for b in range(RESAMPLES):
-        rows = rng.integers(0, s, s)
-        cols = rng.integers(0, f, f)
-        stats[b] = learned[np.ix_(rows, cols)].mean() - (0.0 if pd is None else pd[cols].mean())
-    low, high = np.quantile(stats, [0.025, 0.975])
-    return float(est), float(low), float(high)
+def _cached(path: Path, run: Run, floors: int, seed: int) -> dict[str, Any] | None:
+    """The kept outcomes of ``run`` on these floors, or ``None`` if missing or stale."""
+    try:
+        kept = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    ok = (
+        isinstance(kept, dict)
+        and kept.get("floors") == floors
+        and kept.get("eval_seed") == seed
+        and kept.get("policy_sha256", "") == _digest(run)
+        and repeats_evaluation(kept, run.evaluation)
+    )
+    return kept if ok else None
 
 
 def _outcomes(ev: dict[str, Any], max_footsteps: int) -> np.ndarray:
+    """1 for each floor walked to the footstep limit, else 0."""
     return np.array([r["footsteps"] >= max_footsteps for r in ev["runs"]], dtype=float)
+
+
+def _triple(ci: Interval) -> list[float]:
+    return [ci.estimate, ci.low, ci.high]
 
 
 def main() -> None:
@@ -99,117 +117,150 @@ def main() -> None:
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object per experiment and height")
     args = parser.parse_args()
-    if args.floors < 1 or args.workers < 1:
-        parser.error("--floors and --workers must be at least 1")
+    if not 1 <= args.floors <= MAX_EVAL_FLOORS:
+        parser.error(f"--floors must be in [1, {MAX_EVAL_FLOORS}], got {args.floors}")
+    if args.workers < 1:
+        parser.error(f"--workers must be at least 1, got {args.workers}")
     manifest_path = args.results / "manifest.json"
-    if not manifest_path.is_file():
+    try:
+        listed = json.loads(manifest_path.read_text())["experiments"]
+        experiments = [e for e in listed if e["kind"] == "robustness"]
+    except FileNotFoundError:
         parser.error(f"{manifest_path}: no such file (a folder written by metawalker sweep)")
-    experiments = [
-        e for e in json.loads(manifest_path.read_text())["experiments"] if e["kind"] == "robustness"
-    ]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        parser.error(f"{manifest_path}: not a sweep's manifest ({exc!r}); rewrite it with metawalker sweep")
     if not experiments:
         parser.error(f"{manifest_path}: no robustness experiment")
     names = [e["name"] for e in experiments]
-    unknown = sorted(set(args.experiments or ()) - set(names))
-    if unknown:
-        parser.error(f"no robustness experiment {unknown[0]!r} in {manifest_path}: {sorted(names)}")
+    for name in [*(args.experiments or ()), *([args.baseline] if args.baseline else [])]:
+        if name not in names:
+            parser.error(f"no robustness experiment {name!r} in {manifest_path}: {sorted(names)}")
     if args.experiments:
         experiments = [e for e in experiments if e["name"] in args.experiments or e["name"] == args.baseline]
-    if args.baseline is not None and args.baseline not in names:
-        parser.error(f"no robustness experiment {args.baseline!r} in {manifest_path}: {sorted(names)}")
 
-    todo: dict[tuple[str, int], Path] = {}
+    # Every finished evaluated run at the chosen heights, once even if two experiments share it.
+    runs_of: dict[str, list[Run]] = {}
+    chosen: dict[str, Run] = {}
     for e in experiments:
-        seed = int(e["experiment"]["eval_seed"])
-        for rid in e["run_ids"]:
-            folder = args.results / "runs" / rid
-            if not (folder / "evaluation.json").is_file():
-                continue
-            height = json.loads((folder / "task.json").read_text())["params"]["height_cm"]
-            if args.heights is None or any(abs(height - h) < 1e-9 for h in args.heights):
-                todo[(rid, seed)] = folder
-    if not todo:
+        runs = [
+            r
+            for r in load_runs(args.results, e["run_ids"])
+            if r.evaluation is not None
+            and (
+                args.heights is None
+                or any(abs(r.task["params"]["height_cm"] - h) < 1e-9 for h in args.heights)
+            )
+        ]
+        for r in runs:
+            if r.task["params"]["eval_floors"] > args.floors:
+                parser.error(
+                    f"--floors {args.floors} is fewer than the {r.task['params']['eval_floors']} floors "
+                    f"{r.run_id} was evaluated on; give at least that many"
+                )
+            chosen[r.run_id] = r
+        runs_of[e["name"]] = runs
+    if not chosen:
         parser.error(f"no finished robustness runs to test in {args.results} (experiments or heights)")
-    cache: dict[tuple[str, int], dict[str, Any]] = {}
+
+    outcomes: dict[str, dict[str, Any]] = {}
     missing = []
-    for (rid, seed), folder in todo.items():
+    for rid, run in chosen.items():
+        seed = int(run.task["params"]["eval_seed"])
         path = args.results / f"floors{args.floors}-seed{seed}" / f"{rid}.json"
-        if path.is_file():
-            cache[(rid, seed)] = json.loads(path.read_text())
+        kept = _cached(path, run, args.floors, seed) if path.is_file() else None
+        if kept is not None:
+            outcomes[rid] = kept
         else:
-            missing.append((rid, seed, folder, path))
+            missing.append((run, seed, path))
     if missing:
         print(f"testing {len(missing)} controllers on {args.floors} floors each", file=sys.stderr)
         with ProcessPoolExecutor(args.workers) as pool:
-            futures = [
-                (rid, seed, path, pool.submit(evaluate, folder, args.floors, seed))
-                for rid, seed, folder, path in missing
-            ]
-            for rid, seed, path, fut in futures:
-                ev = fut.result()
-                _check_nested(
-                    rid, ev, json.loads((args.results / "runs" / rid / "evaluation.json").read_text())
-                )
-                write_json_atomic(path, ev)
-                cache[(rid, seed)] = ev
+            futures = {
+                pool.submit(evaluate, run.folder, args.floors, seed): (run, path)
+                for run, seed, path in missing
+            }
+            pending = set(futures)
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                for fut in done:
+                    run, path = futures[fut]
+                    ev = fut.result()
+                    if not repeats_evaluation(ev, run.evaluation):
+                        pool.shutdown(wait=False, cancel_futures=True)
+                        parser.exit(
+                            2,
+                            f"{parser.prog}: error: {run.run_id}: its first {len(run.evaluation['runs'])} "
+                            "floors do not repeat the run's evaluation.json: the results folder was made "
+                            "by another model or version of metawalker; test it with that version\n",
+                        )
+                    write_json_atomic(path, ev)
+                    outcomes[run.run_id] = ev
 
-    # {experiment: {height: (learned {seed: outcomes}, pd outcomes)}}
-    table: dict[str, dict[float, tuple[dict[int, np.ndarray], np.ndarray | None]]] = {}
-    for e in experiments:
-        seed = int(e["experiment"]["eval_seed"])
+    # {experiment: {height: (eval seed, learned {seed: outcomes}, PD outcomes or None)}}
+    table: dict[str, dict[float, tuple[int, dict[int, np.ndarray], np.ndarray | None]]] = {}
+    for name, runs in runs_of.items():
         learned: dict[float, dict[int, np.ndarray]] = defaultdict(dict)
         pd: dict[float, np.ndarray] = {}
-        for rid in e["run_ids"]:
-            ev = cache.get((rid, seed))
-            if ev is None:
-                continue
-            steps = json.loads((args.results / "runs" / rid / "task.json").read_text())["config"][
-                "max_footsteps"
-            ]
-            if ev["kind"] == "pd_eval":
-                pd[float(ev["height_cm"])] = _outcomes(ev, steps)
+        seeds: dict[float, int] = {}
+        for run in runs:
+            ev = outcomes[run.run_id]
+            height = float(ev["height_cm"])
+            seeds[height] = int(ev["eval_seed"])
+            hits = _outcomes(ev, int(run.config["max_footsteps"]))
+            if run.kind == "pd_eval":
+                pd[height] = hits
             else:
-                learned[float(ev["height_cm"])][int(ev["seed"])] = _outcomes(ev, steps)
-        table[e["name"]] = {h: (learned[h], pd.get(h)) for h in sorted(learned)}
-
-    from metawalker.report.stats import wilson_interval
+                learned[height][int(run.config["seed"])] = hits
+        table[name] = {h: (seeds[h], learned[h], pd.get(h)) for h in sorted(learned)}
 
     for name, by_height in table.items():
-        for height, (seeds, pd) in by_height.items():
-            mat = np.array([seeds[s] for s in sorted(seeds)])
+        for height, (eval_seed, walkers, pd) in by_height.items():
+            mat = np.array([walkers[s] for s in sorted(walkers)])
+            if len(walkers) < FEW_SEEDS:
+                print(
+                    f"warning: {name}, {height:g} cm: {len(walkers)} seed(s), the interval is rough",
+                    file=sys.stderr,
+                )
             row: dict[str, Any] = {
                 "experiment": name,
                 "height_cm": height,
-                "seeds": len(seeds),
+                "seeds": len(walkers),
                 "floors": args.floors,
-                "learned": two_way_interval(mat),
+                "eval_seed": eval_seed,
+                "learned": _triple(two_way_bootstrap_interval(mat)),
                 "learned_per_seed": [float(x) for x in mat.mean(axis=1)],
             }
             if pd is not None:
-                w = wilson_interval(int(pd.sum()), pd.size)
-                row["pd"] = (w.estimate, w.low, w.high)
-                row["learned_minus_pd"] = two_way_interval(mat, pd)
+                row["pd"] = _triple(wilson_interval(int(pd.sum()), pd.size))
+                row["learned_minus_pd"] = _triple(two_way_bootstrap_interval(mat, pd))
             base = table.get(args.baseline or "", {}).get(height)
             if base is not None and name != args.baseline:
-                paired = sorted(set(seeds) & set(base[0]))
-                if paired:
-                    diff = np.array([seeds[s] - base[0][s] for s in paired])
-                    row["against_baseline"] = two_way_interval(diff)
+                paired = sorted(set(walkers) & set(base[1]))
+                if base[0] != eval_seed:
+                    row["against_baseline"] = None
+                    row["not_paired"] = (
+                        f"evaluated on other floors (eval seed {eval_seed}, baseline {base[0]})"
+                    )
+                elif paired:
+                    diff = np.array([walkers[s] - base[1][s] for s in paired])
+                    row["against_baseline"] = _triple(two_way_bootstrap_interval(diff))
                     row["paired_seeds"] = len(paired)
             if args.json:
                 print(json.dumps(row))
                 continue
 
-            def f(t: tuple[float, float, float], sign: str = "") -> str:
+            def f(t: list[float], sign: str = "") -> str:
                 return f"{t[0]:{sign}.3f} [{t[1]:{sign}.3f}, {t[2]:{sign}.3f}]"
 
-            line = f"{name}, {height:g} cm, {len(seeds)} seeds x {args.floors} floors: "
+            line = f"{name}, {height:g} cm, {len(walkers)} seeds x {args.floors} floors: "
             line += f"learned {f(row['learned'])}"
             if "pd" in row:
                 line += f"; PD {f(row['pd'])}; learned - PD {f(row['learned_minus_pd'], '+')}"
-            if "against_baseline" in row:
+            if row.get("against_baseline"):
                 line += f"; against {args.baseline} ({row['paired_seeds']} seeds) "
                 line += f"{f(row['against_baseline'], '+')}"
+            elif "not_paired" in row:
+                line += f"; not paired with {args.baseline}: {row['not_paired']}"
             print(line)
 
 

@@ -9,7 +9,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
@@ -101,23 +100,6 @@ def test_compare_robustness_pairs_the_seeds(two_robustness_experiments: Path) ->
     assert bad.returncode == 2 and "no robustness experiment 'other'" in bad.stderr
 
 
-def test_more_floors_two_way_interval_known_cases() -> None:
-    two_way = _script("more_floors").two_way_interval
-    assert two_way(np.ones((3, 5))) == (1.0, 1.0, 1.0)
-    assert two_way(np.ones((3, 5)), np.zeros(5)) == (1.0, 1.0, 1.0)
-    # Every seed the same, floors half and half: the floors' sampling alone sets the interval,
-    # that of a mean of 200 fair coins, about +-0.069.
-    half = np.tile(np.r_[np.ones(100), np.zeros(100)], (4, 1))
-    est, low, high = two_way(half)
-    assert (
-        est == 0.5
-        and low == pytest.approx(0.5 - 0.069, abs=0.012)
-        and high == pytest.approx(0.569, abs=0.012)
-    )
-    # The same floors for the PD: learned - PD is exactly 0 in every resample.
-    assert two_way(half, half[0]) == (0.0, 0.0, 0.0)
-
-
 def test_more_floors_repeats_the_evaluation_and_adds_floors(two_robustness_experiments: Path) -> None:
     out = two_robustness_experiments
     cmd = [sys.executable, str(SCRIPTS / "more_floors.py"), str(out), "--floors", "3", "--json"]
@@ -133,9 +115,18 @@ def test_more_floors_repeats_the_evaluation_and_adds_floors(two_robustness_exper
         assert len(more["runs"]) == 3 and more["runs"][:2] == first["runs"]
     pd = json.loads(next(p for p in kept if p.name.startswith("pd-")).read_text())
     assert rows["base"]["pd"][0] == pytest.approx(pd["success_rate"])
+    assert all(json.loads(p.read_text())["policy_sha256"] for p in kept if not p.name.startswith("pd-"))
     # A second call tests nothing again and prints the same.
     again = subprocess.run([*cmd, "--baseline", "base"], capture_output=True, text=True, check=True)
     assert again.stdout == run.stdout and "testing" not in again.stderr
+    # A kept file that no longer repeats the run's own floors is stale: tested again, and mended.
+    stale = json.loads(kept[0].read_text())
+    stale["runs"][0]["footsteps"] += 1
+    kept[0].write_text(json.dumps(stale))
+    mended = subprocess.run([*cmd, "--baseline", "base"], capture_output=True, text=True, check=True)
+    assert "testing 1 controllers" in mended.stderr and mended.stdout == run.stdout
+    few = subprocess.run([*cmd[:3], "--floors", "1"], capture_output=True, text=True)
+    assert few.returncode == 2 and "fewer than the 2 floors" in few.stderr
     bad = subprocess.run([*cmd, "--experiments", "other"], capture_output=True, text=True)
     assert bad.returncode == 2 and "no robustness experiment 'other'" in bad.stderr
     none = subprocess.run([*cmd, "--heights", "0.5"], capture_output=True, text=True)

@@ -156,3 +156,38 @@ def test_drift_of_the_distance_per_footstep() -> None:
     assert summary["step"].estimate == pytest.approx(0.25)
     # Curves written without test times give no step, and say so instead of guessing.
     assert drift_summary([convergence(_long_run(lambda t: 0.5))] * 6)["cot"]["step"] is None
+
+
+def test_two_way_bootstrap_known_cases() -> None:
+    from metawalker.report.stats import two_way_bootstrap_interval
+
+    def triple(ci):
+        return (ci.estimate, ci.low, ci.high)
+
+    assert triple(two_way_bootstrap_interval(np.ones((3, 5)))) == (1.0, 1.0, 1.0)
+    assert triple(two_way_bootstrap_interval(np.ones((3, 5)), np.zeros(5))) == (1.0, 1.0, 1.0)
+    # Every walker the same, floors half and half: the floors' sampling alone sets the interval,
+    # that of the mean of 200 fair coins, +-1.96 * 0.5 / sqrt(200) = +-0.069.
+    half = np.tile(np.r_[np.ones(100), np.zeros(100)], (4, 1))
+    ci = two_way_bootstrap_interval(half)
+    assert ci.estimate == 0.5 and ci.n == 4
+    assert ci.low == pytest.approx(0.431, abs=0.012) and ci.high == pytest.approx(0.569, abs=0.012)
+    # The same floors for the other controller: the difference is 0 in every resample.
+    assert triple(two_way_bootstrap_interval(half, half[0])) == (0.0, 0.0, 0.0)
+    # Walkers that differ, every floor alike: the walkers' sampling alone, a plain bootstrap of them.
+    rates = np.array([0.2, 0.4, 0.6, 0.8, 1.0])
+    by_walker = np.repeat(rates[:, None], 4, axis=1)
+    plain = bootstrap_interval(rates)
+    two_way = two_way_bootstrap_interval(by_walker)
+    assert two_way.estimate == pytest.approx(0.6)
+    assert two_way.low == pytest.approx(plain.low, abs=0.02) and two_way.high == pytest.approx(
+        plain.high, abs=0.02
+    )
+    assert two_way_bootstrap_interval(np.ones((3, 5)), seed=1) == two_way_bootstrap_interval(
+        np.ones((3, 5)), seed=1
+    )
+    assert two_way_bootstrap_interval(np.empty((0, 3))) is None
+    with pytest.raises(ValueError, match="one value per floor"):
+        two_way_bootstrap_interval(np.ones((2, 3)), np.ones(4))
+    with pytest.raises(ValueError, match="walkers x floors"):
+        two_way_bootstrap_interval(np.ones(3))

@@ -291,19 +291,32 @@ def test_a_candidate_that_falls_in_its_long_walk_is_downloaded_last() -> None:
 
     ranked = [{"run_id": f"r{i}", "seed": i, "rank": i, "speed": 0.5, "cot": 0.1} for i in (1, 2, 3)]
     evs = [_evaluation(3), _evaluation(9), _evaluation(5)]
-    for ev, walked in zip(evs, (True, False, True), strict=True):
-        ev["long_walk"] = {
-            "seconds": 60.0,
-            "footsteps": 90 if walked else 21,
-            "time_s": 60.0 if walked else 16.6,
-        }
-        ev["long_walk"]["walked_all"] = walked
+    evs[0]["long_walk"] = {"seconds": 60.0, "footsteps": 90, "time_s": 60.0, "ended_by": "timeout"}
+    evs[1]["long_walk"] = {"seconds": 60.0, "footsteps": 21, "time_s": 16.6, "ended_by": "fall"}
+    evs[2]["long_walk"] = {"seconds": 60.0, "footsteps": 85, "time_s": 60.0, "ended_by": "timeout"}
     order = download_order(ranked, evs)
     # r2 is the most likely to walk under the mix but falls in the long walk.
     assert [r["run_id"] for r in order["rows"]] == ["r3", "r1", "r2"]
     assert order["rows"][2]["long_walk_footsteps"] == 21 and order["rows"][2]["long_walk_all"] is False
     # The rankings' agreement is still that of the mix.
     assert order["nominal_first_is_best"] is False
+    # Standing still to the end is not walking it; a candidate without a long walk has not shown it walks.
+    evs[2]["long_walk"] = {"seconds": 60.0, "footsteps": 20, "time_s": 60.0, "ended_by": "timeout"}
+    del evs[0]["long_walk"]
+    order = download_order(ranked, evs)
+    assert [r["long_walk_all"] for r in order["rows"] if "long_walk_all" in r] == [False, False]
+    assert [r["run_id"] for r in order["rows"]] == ["r2", "r3", "r1"]  # none walked: the mix orders
+
+
+def test_what_walking_the_long_walk_means() -> None:
+    from metawalker.experiments.transfer import walked_all
+
+    def walk(footsteps: int, time_s: float, ended_by: str) -> dict:
+        return {"footsteps": footsteps, "time_s": time_s, "ended_by": ended_by}
+
+    assert walked_all(walk(90, 60.0, "timeout")) and walked_all(walk(40, 30.0, "floor_ended"))
+    assert not walked_all(walk(29, 60.0, "timeout"))  # fewer than one footstep in 2 s: stood still
+    assert not walked_all(walk(90, 59.0, "fall")) and not walked_all(walk(90, 59.0, "blowup"))
 
 
 def test_the_long_walk_has_no_footstep_limit() -> None:

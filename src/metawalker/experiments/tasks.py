@@ -124,6 +124,15 @@ def evaluate_on_floors(
     }
 
 
+def evaluated_controller(task: Task, folder: Path) -> Controller:
+    """The controller a ``learn_eval`` (its final policy, greedy) or ``pd_eval`` (Meta's PD) task tests."""
+    if task.kind == "learn_eval":
+        return load_policy(folder / "policy.npz").greedy_controller()
+    if task.kind == "pd_eval":
+        return PDController()
+    raise ValueError(f"a {task.kind!r} task tests no controller on floors")
+
+
 def execute_task(task: Task, folder: Path) -> None:
     """Do ``task``, writing its files (``task.json`` last) into ``folder``."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -132,9 +141,8 @@ def execute_task(task: Task, folder: Path) -> None:
         learn(task.config, out_dir=folder)
     if task.kind in ("learn_eval", "pd_eval"):
         learned = task.kind == "learn_eval"
-        controller = load_policy(folder / "policy.npz").greedy_controller() if learned else PDController()
         ev = evaluate_on_floors(
-            controller,
+            evaluated_controller(task, folder),
             task.config,
             task.params["height_cm"] / 100.0,
             task.params["eval_floors"],

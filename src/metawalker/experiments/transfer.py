@@ -50,6 +50,9 @@ CANDIDATE_CONDITIONS = ("nominal", "mix")
 """What a download candidate is evaluated under."""
 CANDIDATE_LONG_WALK_S = 60.0
 """A download candidate's walk with no footstep limit (s): a walker that falls in it is downloaded last."""
+LONG_WALK_MIN_RATE = 0.5
+"""Footsteps per second a long walk needs to count as walking (Meta's gaits take 1.3-1.7): a walker
+that stands still or stops stepping without falling has not walked it."""
 
 
 @dataclass(frozen=True)
@@ -149,20 +152,28 @@ def evaluate_condition(
 
 def long_walk(controller: Controller, spec: TaskSpec, seconds: float) -> dict[str, Any]:
     """``controller`` on the nominal robot for ``seconds`` (s) with no footstep limit: its footsteps,
-    how long it walked (s), what ended the walk (``timeout``: it walked all of it), speed (m/s) and CoT."""
+    how long it walked (s), what ended the walk, speed (m/s) and CoT, and ``walked_all``: it was
+    still walking at the end (no fall, at least :data:`LONG_WALK_MIN_RATE` footsteps per second)."""
     walk_spec = dataclasses.replace(spec, max_footsteps=MAX_FOOTSTEPS, episode_timeout_s=seconds)
     robots = PerturbedEpisodes(walk_spec, condition("nominal", MIX))
     draw_rng, noise_rng = episode_generators(0, "nominal", 0)
     s = robots.run(controller, robots.draw(draw_rng), noise_rng)
-    return {
+    walk = {
         "seconds": seconds,
         "footsteps": s.footsteps,
         "time_s": s.time_s,
         "ended_by": s.ended_by,
-        "walked_all": s.ended_by == "timeout",
         "speed_mps": s.hip_speed_mps,
         "cost_of_transport": s.cost_of_transport,
     }
+    return walk | {"walked_all": walked_all(walk)}
+
+
+def walked_all(walk: dict[str, Any]) -> bool:
+    """Whether a :func:`long_walk` kept walking to its end: not ended by a fall or a failed
+    simulation, and at least :data:`LONG_WALK_MIN_RATE` footsteps per second."""
+    steps_needed = LONG_WALK_MIN_RATE * walk["time_s"]
+    return walk["ended_by"] in ("timeout", "floor_ended") and walk["footsteps"] >= steps_needed
 
 
 def evaluate(
@@ -171,7 +182,8 @@ def evaluate(
     settings: TransferSettings | None = None,
     progress: Any = None,
 ) -> dict[str, Any]:
-    """Evaluate ``controller`` under every condition of ``settings``; ``progress(name)`` after each."""
+    """Evaluate ``controller`` under every condition of ``settings``; ``progress(name)`` after each.
+    With ``settings.long_walk_s`` the result also has its :func:`long_walk` (``long_walk``)."""
     settings = settings if settings is not None else TransferSettings()
     rows = []
     for name in settings.conditions:

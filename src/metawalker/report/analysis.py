@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from metawalker.experiments.transfer import walked_all
 from metawalker.io.files import read_json
 from metawalker.report.stats import Interval, bootstrap_interval, kendall_tau, wilson_interval
 
@@ -295,13 +296,20 @@ def download_order(ranked: list[dict[str, Any]], evaluations: list[dict[str, Any
                 "long_walk_footsteps": walk["footsteps"],
                 "long_walk_time_s": walk["time_s"],
                 "long_walk_seconds": walk["seconds"],
-                "long_walk_all": walk["walked_all"],
+                "long_walk_all": walked_all(walk),
+                "long_walk_ended_by": walk["ended_by"],
             }
         rows.append(row)
     complete = all("mix_success" in row for row in rows)
+    # Without any long walk the mix alone orders; with some, a missing one has not shown it walks.
+    walked_unknown = not any("long_walk_all" in row for row in rows)
     if complete:
         rows.sort(
-            key=lambda row: (not row.get("long_walk_all", True), -row["mix_success"], row["nominal_rank"])
+            key=lambda row: (
+                not row.get("long_walk_all", walked_unknown),
+                -row["mix_success"],
+                row["nominal_rank"],
+            )
         )
     for i, row in enumerate(rows, 1):
         row["download_rank"] = i if complete else None

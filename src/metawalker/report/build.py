@@ -287,11 +287,16 @@ def _half_width(n: int) -> float:
 
 
 def _long_walk(row: dict[str, Any]) -> str:
-    """A candidate's long walk for the table: its footsteps, and when it fell if it did."""
+    """A candidate's long walk for the table: its footsteps, and what stopped it if something did."""
     if "long_walk_all" not in row:
         return "-"
     steps = f"{row['long_walk_footsteps']} footsteps"
-    return steps if row["long_walk_all"] else f"fell after {steps}, {row['long_walk_time_s']:.1f} s"
+    if row["long_walk_all"]:
+        return steps
+    how = {"fall": "fell", "blowup": "simulation failed"}.get(
+        row.get("long_walk_ended_by"), "stopped walking"
+    )
+    return f"{how} after {steps}, {row['long_walk_time_s']:.1f} s"
 
 
 def _download_candidates(rep: _Report, runs: list[analysis.Run], exp: dict[str, Any]) -> None:

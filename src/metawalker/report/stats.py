@@ -60,6 +60,45 @@ def bootstrap_interval(
     return Interval(float(statistic(x)), float(low), float(high), int(x.size))
 
 
+def two_way_bootstrap_interval(
+    outcomes: np.ndarray,
+    minus: np.ndarray | None = None,
+    *,
+    resamples: int = 10_000,
+    seed: int = 0,
+    level: float = 0.95,
+) -> Interval | None:
+    """Percentile bootstrap interval of the mean of ``outcomes`` (walkers x floors), minus the mean
+    of ``minus`` (one controller on the same floors) if given, resampling walkers and floors
+    independently: both are samples, the walkers of learning seeds and the floors of a floor
+    generator. The floors a resample draws are the same for ``outcomes`` and ``minus`` (a paired
+    difference). ``None`` without outcomes; ``n`` is the number of walkers.
+
+    Like every percentile bootstrap over few walkers, the interval tends to be narrower than its
+    level says; all-0 or all-1 outcomes give a zero-width interval.
+    """
+    x = np.asarray(outcomes, dtype=float)
+    if x.ndim != 2:
+        raise ValueError(f"outcomes must be walkers x floors, got shape {x.shape}")
+    if x.size == 0:
+        return None
+    if minus is not None and np.shape(minus) != (x.shape[1],):
+        raise ValueError(f"minus must have one value per floor ({x.shape[1]}), got shape {np.shape(minus)}")
+    if not 0 < level < 1:
+        raise ValueError(f"level must be in (0, 1), got {level}")
+    other = np.zeros(x.shape[1]) if minus is None else np.asarray(minus, dtype=float)
+    rng = np.random.default_rng(seed)
+    walkers, floors = x.shape
+    stats = np.empty(resamples)
+    for b in range(resamples):
+        rows = rng.integers(0, walkers, walkers)
+        cols = rng.integers(0, floors, floors)
+        stats[b] = x[np.ix_(rows, cols)].mean() - other[cols].mean()
+    tail = (1 - level) / 2
+    low, high = np.quantile(stats, [tail, 1 - tail])
+    return Interval(float(x.mean() - other.mean()), float(low), float(high), walkers)
+
+
 def wilson_interval(successes: int, n: int) -> Interval | None:
     """Wilson score 95 % interval of a success rate; ``None`` for ``n == 0``."""
     if n <= 0:
