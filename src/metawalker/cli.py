@@ -684,7 +684,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
         )
     bar.close()
     summary = dict(result.summary, out=str(out))
-    steps = result.config.max_footsteps
+    steps = config.max_footsteps
 
     def human(r: dict[str, Any]) -> str:
         f = r["final"]
