@@ -51,7 +51,7 @@ CANDIDATE_CONDITIONS = ("nominal", "mix")
 CANDIDATE_LONG_WALK_S = 60.0
 """A download candidate's walk with no footstep limit (s): a walker that falls in it is downloaded last."""
 LONG_WALK_MIN_RATE = 0.5
-"""Footsteps per second a long walk needs to count as walking (Meta's gaits take 1.3-1.7): a walker
+"""Footsteps per second a long walk needs to count as walking (Meta's gaits take 1.1-1.8): a walker
 that stands still or stops stepping without falling has not walked it."""
 
 
