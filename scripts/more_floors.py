@@ -48,9 +48,9 @@ FEW_SEEDS = 5
 """Below this many seeds a bootstrap over seeds says little; the script warns."""
 
 
-def _digest(run: Run) -> str | None:
+def _digest(folder: Path, kind: str) -> str | None:
     """SHA-256 of a learned walker's policy file (``None`` for the PD)."""
-    return file_sha256(run.folder / "policy.npz") if run.kind == "learn_eval" else None
+    return file_sha256(folder / "policy.npz") if kind == "learn_eval" else None
 
 
 def evaluate(folder: Path, floors: int, seed: int) -> dict[str, Any]:
@@ -60,12 +60,11 @@ def evaluate(folder: Path, floors: int, seed: int) -> dict[str, Any]:
     task = Task.from_dict(json.loads((folder / "task.json").read_text()))
     controller = evaluated_controller(task, folder)
     ev = evaluate_on_floors(controller, task.config, task.params["height_cm"] / 100.0, floors, seed)
-    digest = file_sha256(folder / "policy.npz") if task.kind == "learn_eval" else None
     return {
         "run_id": task.run_id,
         "kind": task.kind,
         "seed": task.config.seed,
-        "policy_sha256": digest,
+        "policy_sha256": _digest(folder, task.kind),
         "metawalker": __version__,
     } | ev
 
@@ -88,7 +87,7 @@ def _cached(path: Path, run: Run, floors: int, seed: int) -> dict[str, Any] | No
         isinstance(kept, dict)
         and kept.get("floors") == floors
         and kept.get("eval_seed") == seed
-        and kept.get("policy_sha256", "") == _digest(run)
+        and kept.get("policy_sha256", "") == _digest(run.folder, run.kind)
         and repeats_evaluation(kept, run.evaluation)
     )
     return kept if ok else None

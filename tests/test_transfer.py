@@ -325,7 +325,7 @@ def test_the_long_walk_has_no_footstep_limit() -> None:
     )
     walk = r["long_walk"]
     assert walk["walked_all"] and walk["ended_by"] == "timeout" and walk["time_s"] == pytest.approx(15.0)
-    assert walk["footsteps"] > r["conditions"][0]["episodes"] * 16  # past the test runs' limit
+    assert walk["footsteps"] > SPEC.max_footsteps  # past the test runs' limit
     assert "long_walk" not in evaluate(
         PDController(), SPEC, TransferSettings(episodes=1, conditions=("nominal",))
     )
