@@ -8,11 +8,13 @@ import sys
 from pathlib import Path
 
 import mujoco
+import numpy as np
 import pytest
 
 from metawalker.cli import main
 from metawalker.io.policyfile import load_policy
 from metawalker.learning.tilecoding import STATE_NAMES
+from metawalker.runs import RunConfig, make_coder
 
 SIMULATE_KEYS = {"footsteps", "distance_m", "hip_speed_mps", "cost_of_transport", "ended_by"}
 
@@ -146,6 +148,25 @@ def test_learn_writes_its_folder_and_prints_json(tmp_path: Path, capsys: pytest.
     # The continued policy keeps the first run's initial table (seed 9) as its base.
     policy = load_policy(more / "policy.npz")
     assert policy.config["seed"] == 10 and policy.init.seed == 9
+    # ... and the tile coder its weights were learned with, not the one seed 10 would draw.
+    first = load_policy(out / "policy.npz")
+    assert np.array_equal(policy.coder.offsets, first.coder.offsets)
+    assert not np.array_equal(policy.coder.offsets, make_coder(RunConfig(seed=10)).offsets)
+
+
+def test_learn_from_a_policy_keeps_its_seed_and_refuses_other_torques(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    assert main(["learn", "--seed", "5", "--minutes", "0.2", "--quiet", "--out", str(out)]) == 0
+    capsys.readouterr()
+    more = tmp_path / "more"
+    argv = ["learn", "--from", str(out / "policy.npz"), "--minutes", "0.2", "--json", "--out", str(more)]
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["seed"] == 5
+    assert main([*argv, "--force", "--torque-limit-nm", "6"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "torque" in err and "policy" in err
 
 
 def test_learn_summary_names_the_runs_footstep_count(

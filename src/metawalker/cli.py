@@ -619,12 +619,14 @@ def cmd_learn(args: argparse.Namespace) -> int:
 
     from metawalker.configtools import ConfigError
     from metawalker.io.policyfile import PolicyFileError, load_policy
-    from metawalker.runs import RunConfig, learn
+    from metawalker.runs import RunConfig, check_coder_fits, learn
 
-    fields: dict[str, Any] = {"seed": args.seed, "minutes": args.minutes} | _spec_values(args, LEARN_SETTINGS)
+    fields: dict[str, Any] = {"minutes": args.minutes} | _spec_values(args, LEARN_SETTINGS)
+    if args.seed is not None:
+        fields["seed"] = args.seed
     if args.randomize is not None:
         fields["randomize"] = args.randomize
-    initial, init, origin, t0, runs0 = None, None, None, 0.0, 0
+    initial, init, origin, t0, runs0, coder = None, None, None, 0.0, 0, None
     if args.from_file:
         try:
             policy = load_policy(args.from_file)
@@ -632,7 +634,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
             raise UsageError(f"metawalker learn: {exc}") from None
         _check_rates(policy.walker_settings(), fields, args.force_rate, "learn")
         base = RunConfig.from_dict(policy.config, "policy.config")
-        initial, init = policy.weights, policy.init
+        initial, init, coder = policy.weights, policy.init, policy.coder
         t0 = float(policy.metadata.get("learning_time_s", 0.0))
         runs0 = int(policy.metadata.get("learning_runs", 0))
         origin = {
@@ -645,8 +647,12 @@ def cmd_learn(args: argparse.Namespace) -> int:
         data = fields
     try:
         config = RunConfig.from_dict(data, "learn")
+        if coder is not None:
+            check_coder_fits(coder, config)
     except ConfigError as exc:
         raise UsageError(f"metawalker learn: {exc}") from None
+    except ValueError as exc:
+        raise UsageError(f"metawalker learn: cannot continue {args.from_file}: {exc}") from None
     out = Path(args.out) if args.out else Path("runs") / f"{config.problem}-seed{config.seed}"
     from metawalker.io.store import NotOurFolderError, check_replaceable, staged_folder
 
@@ -681,6 +687,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
             out_dir=build,
             progress=progress,
             origin=origin,
+            coder=coder,
         )
     bar.close()
     summary = dict(result.summary, out=str(out))
@@ -1090,7 +1097,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_simulate)
 
     lp = sub.add_parser("learn", help="learn a controller with Watkins' Q(lambda)")
-    lp.add_argument("--seed", type=_nonneg_int("seed"), default=0, help="random seed (default 0)")
+    lp.add_argument(
+        "--seed",
+        type=_nonneg_int("seed"),
+        default=None,
+        help="seed of the weights, exploration and floors (default: the --from policy's, else 0)",
+    )
     lp.add_argument(
         "--minutes",
         type=_positive_float("--minutes", MAX_MINUTES),

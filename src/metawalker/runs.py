@@ -223,6 +223,25 @@ def make_coder(config: RunConfig) -> TileCoder:
     return TileCoder(config.tiles, config.learner.actions(config.torque_limit_nm), seed=config.seed)
 
 
+def check_coder_fits(coder: TileCoder, config: RunConfig) -> None:
+    """Raise ``ValueError`` unless ``coder`` (a loaded policy's) codes the tiles and torques
+    that ``config`` asks for: the weights index tiles of that coder, so a session that
+    continues them must keep its ranges, tile counts and actions."""
+    if coder.config != config.tiles:
+        raise ValueError(
+            "the policy's tile coding differs from the session's (tiles: the policy has "
+            f"{to_dict(coder.config)}, the session {to_dict(config.tiles)})"
+        )
+    actions = config.learner.actions(config.torque_limit_nm)
+    if coder.actions.shape != actions.shape or not np.array_equal(coder.actions, actions):
+        raise ValueError(
+            f"the policy's {coder.actions.size} torques span [{coder.actions.min():g}, "
+            f"{coder.actions.max():g}] N m, the session's {actions.size} span [{actions.min():g}, "
+            f"{actions.max():g}] N m: its weights belong to its own torques (keep the policy's "
+            "--torque-limit-nm)"
+        )
+
+
 class Session:
     """A running learning session: its episode, the learner, clocks and floors.
 
@@ -327,6 +346,7 @@ def learn(
     out_dir: str | Path | None = None,
     progress: Callable[[float, TestResult | None], None] | None = None,
     origin: dict[str, Any] | None = None,
+    coder: TileCoder | None = None,
 ) -> LearnResult:
     """Run one learning session: ``config.minutes`` simulated minutes of learning runs.
 
@@ -341,10 +361,16 @@ def learn(
     :param progress: called after every learning run with the learning time in
         minutes and the latest test result (or ``None``).
     :param origin: where the initial weights came from (recorded in the summary).
+    :param coder: the tile coder ``initial_weights`` were learned with (a loaded policy's
+        ``coder``): continued weights keep their tiles whatever ``config.seed`` is. Default:
+        the session's own (:func:`make_coder`).
 
     Ctrl-C stops the session cleanly: what was learned is kept and written.
     """
-    coder = make_coder(config)
+    if coder is None:
+        coder = make_coder(config)
+    else:
+        check_coder_fits(coder, config)
     agent = QLambdaAgent(coder, config.learner, config.seed, weights=initial_weights, init=weights_init)
     session = Session(config, agent, initial_learning_time_s, initial_learning_runs)
     end_s = initial_learning_time_s + 60.0 * config.minutes
