@@ -221,10 +221,23 @@ def test_transfer_prints_json_for_policies_and_the_pd(
     assert "95 % interval" in text and "mix" in text
 
 
+def test_transfer_long_walk_walks_past_the_test_runs_end(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["transfer", "--pd", "--conditions", "nominal", "--long-walk", "15"]
+    assert main([*argv, "--json"]) == 0
+    walk = json.loads(capsys.readouterr().out)["controllers"][0]["long_walk"]
+    # Meta's PD walks on at about 1.4 footsteps per second, far past 16 footsteps' limit.
+    assert walk["seconds"] == 15 and walk["ended_by"] == "timeout" and walk["walked_all"]
+    assert 18 <= walk["footsteps"] <= 24 and walk["time_s"] == pytest.approx(15.0)
+    assert main([*argv, "--quiet"]) == 0
+    assert "long walk, 15 s" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize(
     ("argv", "match"),
     [
         (["transfer"], "policy files, or --pd"),
+        (["transfer", "--pd", "--long-walk", "-1"], "--long-walk"),
+        (["transfer", "--pd", "--long-walk", "1e9"], "long_walk_s"),
         (["transfer", "--pd", "--set", "delay_ms=-5"], "delay_ms"),
         (["transfer", "--pd", "--set", "delay_ms=[0, 400]"], "delay_ms"),
         (["transfer", "--pd", "--set", "delay_ms=0.3"], "no whole physics step"),

@@ -558,6 +558,7 @@ def cmd_transfer(args: argparse.Namespace) -> int:
             episodes=args.episodes,
             seed=args.seed,
             perturbations=mix,
+            long_walk_s=args.long_walk,
             **({"conditions": conditions} if conditions else {}),
         )
         for _, _, spec in controllers:
@@ -602,6 +603,14 @@ def cmd_transfer(args: argparse.Namespace) -> int:
                     f"  {row['condition']:<16} {row['successes']:>4}/{row['episodes']:<3} "
                     f"{row['success_rate']:>5.2f}  [{lo:.2f}, {hi:.2f}]   {_fmt(row['speed_mps']):>5}  "
                     f"{_fmt(row['cost_of_transport']):>5}  {what}"
+                )
+            walk = c.get("long_walk")
+            if walk is not None:
+                lines.append(
+                    f"  long walk, {walk['seconds']:g} s on the nominal robot, no footstep limit: "
+                    f"{walk['footsteps']} footsteps in {walk['time_s']:.1f} s, ended by {walk['ended_by']}, "
+                    f"{_fmt(walk['speed_mps'])} m/s, CoT {_fmt(walk['cost_of_transport'])}: "
+                    + ("walked all of it" if walk["walked_all"] else "did not walk all of it")
                 )
         lines.append(
             "success: 16 footsteps (the nominal robot is deterministic: one episode); speed [m/s] and CoT: "
@@ -1306,6 +1315,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="a magnitude of the mix (and of that perturbation alone), e.g. --set delay_ms=10 (a fixed "
         "10 ms), --set 'delay_ms=[0, 40]', --set encoder_bits=10, --set mass_scale=0.2",
+    )
+    tr.add_argument(
+        "--long-walk",
+        type=_non_negative_float("--long-walk"),
+        default=0.0,
+        metavar="S",
+        help="then walk each controller S simulated seconds on the nominal robot with no footstep "
+        "limit, as the download candidates do (60); default 0: none",
     )
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
     tr.add_argument("--json", action="store_true", help="print one JSON object")
