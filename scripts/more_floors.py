@@ -22,7 +22,9 @@ experiment and tile height::
   evaluated on the same floors).
 
 Outcomes are kept in ``DIR/floors<N>-seed<S>/<run_id>.json`` with the policy
-file's SHA-256, so a second call tests only what is new or changed.
+file's SHA-256, so a second call tests only what is new or changed
+(:mod:`metawalker.experiments.floors`, which a robustness experiment's
+``verdict_floors`` runs for the report).
 """
 
 from __future__ import annotations
@@ -37,65 +39,13 @@ from typing import Any
 
 import numpy as np
 
-from metawalker import __version__
 from metawalker.experiments.config import MAX_EVAL_FLOORS
-from metawalker.experiments.transfer import file_sha256
-from metawalker.io.files import write_json_atomic
+from metawalker.experiments.floors import FloorsMismatchError, floor_outcomes, kept_outcomes, retest_and_keep
 from metawalker.report.analysis import Run, load_runs
 from metawalker.report.stats import Interval, two_way_bootstrap_interval, wilson_interval
 
 FEW_SEEDS = 5
 """Below this many seeds a bootstrap over seeds says little; the script warns."""
-
-
-def _digest(folder: Path, kind: str) -> str | None:
-    """SHA-256 of a learned walker's policy file (``None`` for the PD)."""
-    return file_sha256(folder / "policy.npz") if kind == "learn_eval" else None
-
-
-def evaluate(folder: Path, floors: int, seed: int) -> dict[str, Any]:
-    """Test one finished ``learn_eval`` or ``pd_eval`` run's controller on ``floors`` floors of ``seed``."""
-    from metawalker.experiments.tasks import Task, evaluate_on_floors, evaluated_controller
-
-    task = Task.from_dict(json.loads((folder / "task.json").read_text()))
-    controller = evaluated_controller(task, folder)
-    ev = evaluate_on_floors(controller, task.config, task.params["height_cm"] / 100.0, floors, seed)
-    return {
-        "run_id": task.run_id,
-        "kind": task.kind,
-        "seed": task.config.seed,
-        "policy_sha256": _digest(folder, task.kind),
-        "metawalker": __version__,
-    } | ev
-
-
-def repeats_evaluation(new: dict[str, Any], old: dict[str, Any]) -> bool:
-    """Whether the first floors of ``new`` give the outcomes of the run's own ``evaluation.json``."""
-    n = len(old["runs"])
-    return len(new["runs"]) >= n and [r["footsteps"] for r in new["runs"][:n]] == [
-        r["footsteps"] for r in old["runs"]
-    ]
-
-
-def _cached(path: Path, run: Run, floors: int, seed: int) -> dict[str, Any] | None:
-    """The kept outcomes of ``run`` on these floors, or ``None`` if missing or stale."""
-    try:
-        kept = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-    ok = (
-        isinstance(kept, dict)
-        and kept.get("floors") == floors
-        and kept.get("eval_seed") == seed
-        and kept.get("policy_sha256", "") == _digest(run.folder, run.kind)
-        and repeats_evaluation(kept, run.evaluation)
-    )
-    return kept if ok else None
-
-
-def _outcomes(ev: dict[str, Any], max_footsteps: int) -> np.ndarray:
-    """1 for each floor walked to the footstep limit, else 0."""
-    return np.array([r["footsteps"] >= max_footsteps for r in ev["runs"]], dtype=float)
 
 
 def _triple(ci: Interval) -> list[float]:
@@ -163,37 +113,25 @@ def main() -> None:
 
     outcomes: dict[str, dict[str, Any]] = {}
     missing = []
-    for rid, run in chosen.items():
-        seed = int(run.task["params"]["eval_seed"])
-        path = args.results / f"floors{args.floors}-seed{seed}" / f"{rid}.json"
-        kept = _cached(path, run, args.floors, seed) if path.is_file() else None
+    for rid in chosen:
+        kept = kept_outcomes(args.results, rid, args.floors)
         if kept is not None:
             outcomes[rid] = kept
         else:
-            missing.append((run, seed, path))
+            missing.append(rid)
     if missing:
         print(f"testing {len(missing)} controllers on {args.floors} floors each", file=sys.stderr)
         with ProcessPoolExecutor(args.workers) as pool:
-            futures = {
-                pool.submit(evaluate, run.folder, args.floors, seed): (run, path)
-                for run, seed, path in missing
-            }
+            futures = {pool.submit(retest_and_keep, args.results, rid, args.floors): rid for rid in missing}
             pending = set(futures)
             while pending:
                 done, pending = wait(pending, return_when=FIRST_EXCEPTION)
                 for fut in done:
-                    run, path = futures[fut]
-                    ev = fut.result()
-                    if not repeats_evaluation(ev, run.evaluation):
+                    try:
+                        outcomes[futures[fut]] = fut.result()
+                    except FloorsMismatchError as exc:
                         pool.shutdown(wait=False, cancel_futures=True)
-                        parser.exit(
-                            2,
-                            f"{parser.prog}: error: {run.run_id}: its first {len(run.evaluation['runs'])} "
-                            "floors do not repeat the run's evaluation.json: the results folder was made "
-                            "by another model or version of metawalker; test it with that version\n",
-                        )
-                    write_json_atomic(path, ev)
-                    outcomes[run.run_id] = ev
+                        parser.exit(2, f"{parser.prog}: error: {exc}\n")
 
     # {experiment: {height: (eval seed, learned {seed: outcomes}, PD outcomes or None)}}
     table: dict[str, dict[float, tuple[int, dict[int, np.ndarray], np.ndarray | None]]] = {}
@@ -205,7 +143,7 @@ def main() -> None:
             ev = outcomes[run.run_id]
             height = float(ev["height_cm"])
             seeds[height] = int(ev["eval_seed"])
-            hits = _outcomes(ev, int(run.config["max_footsteps"]))
+            hits = floor_outcomes(ev, int(run.config["max_footsteps"]))
             if run.kind == "pd_eval":
                 pd[height] = hits
             else:

@@ -92,6 +92,10 @@ def test_fig5_and_table2_share_their_runs() -> None:
             '[experiment]\nname = "x"\nkind = "robustness"\nheights_cm = [1, 50]\n',
             "x.toml: experiment.heights_cm[1]:",
         ),
+        (
+            '[experiment]\nname = "x"\nkind = "robustness"\nheights_cm = [1]\nverdict_floors = 5\n',
+            "x.toml: experiment.verdict_floors: must be 0 or in [eval_floors = 20",
+        ),
         ('[experiment]\nname = "x"\n[run]\ncontrol_hz = "fast"\n', "x.toml: run.control_hz:"),
         ('[experiment]\nname = "x"\n[run.learner]\nalpha = 7\n', "x.toml: run.learner.alpha:"),
         ('[experiment]\nname = "x"\n[run.tiles]\ntable_size = 3\n', "x.toml: run.tiles.table_size:"),
@@ -353,6 +357,37 @@ def test_reproduce_smoke_writes_every_table_and_plot(tmp_path: Path) -> None:
     assert (tmp_path / "transfer" / f"{candidate['run_id']}.json").is_file()
     assert (tmp_path / "best" / "walk" / "download_candidates.json").is_file()
     assert pending_candidates(tmp_path) == []
+
+
+def test_verdict_floors_test_the_robustness_runs_again_without_learning_again(tmp_path: Path) -> None:
+    cfg = tmp_path / "rob.toml"
+    text = (
+        '[experiment]\nname = "rob"\nkind = "robustness"\nproblems = ["walk"]\nseeds = 1\n'
+        "minutes = 0.2\nheights_cm = [1.0]\neval_floors = 2\nverdict_floors = {}\n"
+    )
+    cfg.write_text(text.format(4))
+    out = tmp_path / "out"
+    outcome, report = run_experiments([cfg], "default", out, LocalBackend(2), progress=False)
+    assert not outcome.failed and len(outcome.finished) == 2  # the learned walker and the PD
+    kept = sorted((out / "floors4-seed1000").glob("*.json"))
+    assert [p.stem for p in kept] == sorted(outcome.finished)
+    for path in kept:
+        more = json.loads(path.read_text())
+        own = json.loads((out / "runs" / path.stem / "evaluation.json").read_text())
+        assert len(more["runs"]) == 4 and more["runs"][:2] == own["runs"]
+    (row,) = json.loads((report.parent / "results.json").read_text())["robustness"]["rows"]
+    pd = json.loads(next(p for p in kept if p.name.startswith("pd-")).read_text())
+    assert row["verdict_floors"]["floors"] == 4 and row["verdict_floors"]["pd"] == pd["success_rate"]
+    assert "learned - PD, 4 floors" in report.read_text()
+    # More verdict floors: the same runs tested again, nothing learned again.
+    cfg.write_text(text.format(6))
+    again, report = run_experiments([cfg], "default", out, LocalBackend(2), progress=False)
+    assert again.finished == [] and len(again.skipped) == 2
+    assert len(list((out / "floors6-seed1000").glob("*.json"))) == 2
+    assert "learned - PD, 6 floors" in report.read_text()
+    with pytest.raises(ConfigError, match="verdict_floors"):
+        cfg.write_text(text.format(1))  # fewer than the runs' own 2
+        load_experiment(cfg, "default")
 
 
 def test_compare_smoke_writes_its_table(tmp_path: Path) -> None:

@@ -95,6 +95,47 @@ def test_learned_against_pd_per_height_by_non_overlapping_intervals() -> None:
     assert versus_pd({"learned_mean_ci": [0.6, 0.8, 10], "pd_ci": None}) == "undecided"
 
 
+def _floor_run(run_id: str, kind: str, seed: int, footsteps: list[int]) -> tuple[Run, dict]:
+    """A robustness run whose own evaluation is its first 2 floors, and its outcomes on all."""
+    ev = {
+        "height_cm": 1.0,
+        "floors": len(footsteps),
+        "eval_seed": 1000,
+        "runs": [{"footsteps": f} for f in footsteps],
+    }
+    own = {
+        "height_cm": 1.0,
+        "floors": 2,
+        "runs": ev["runs"][:2],
+        "successes": sum(f >= 16 for f in footsteps[:2]),
+    }
+    own["success_rate"] = own["successes"] / 2
+    task = {"kind": kind, "config": {"problem": "walk", "seed": seed, "max_footsteps": 16}}
+    return Run(run_id, task, {"first_walk_minutes": 1.0}, [], own), ev
+
+
+def test_robustness_is_judged_on_the_verdict_floors_when_every_run_has_them() -> None:
+    from metawalker.report.analysis import robustness
+
+    # Six walkers walk both of their own floors and then 14 of 38 more; the PD loses one of its own
+    # two and walks all the rest: on 2 floors learned 1.0 against PD 0.5 (better), on 40 floors
+    # learned 0.4 against PD 0.975 (worse).
+    pairs = [_floor_run(f"w{s}", "learn_eval", s, [16] * 16 + [3] * 24) for s in range(6)]
+    pairs.append(_floor_run("pd", "pd_eval", 0, [16, 2] + [16] * 38))
+    runs = [r for r, _ in pairs]
+    (own,) = robustness(runs)["rows"]
+    assert own["verdict_floors"] is None and own["versus_pd"] == "better" and own["floors"] == 2
+    (row,) = robustness(runs, {r.run_id: ev for r, ev in pairs})["rows"]
+    v = row["verdict_floors"]
+    assert v["floors"] == 40 and v["learned_mean"] == pytest.approx(0.4) and v["pd"] == pytest.approx(0.975)
+    assert v["pd_counts"] == (39, 40) and v["learned_minus_pd"] == pytest.approx(-0.575)
+    assert v["learned_minus_pd_ci"][1] < 0 and row["versus_pd"] == "worse"
+    assert row["learned_mean"] == 1.0  # the runs' own floors stay in the row
+    # A height where one run lacks its verdict floors is judged on the runs' own floors.
+    (part,) = robustness(runs, {r.run_id: ev for r, ev in pairs[1:]})["rows"]
+    assert part["verdict_floors"] is None and part["versus_pd"] == "better"
+
+
 def _long_run(speed_of_min, test_time_s=None) -> Run:
     curve = [
         {

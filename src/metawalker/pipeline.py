@@ -4,7 +4,8 @@ The one room that drives both ``experiments`` (running) and ``report``
 (reading what was run), so neither imports the other's way round. Between
 the two it evaluates the download candidates (the best walkers of each
 ranking, under the transfer mix), which needs both: the ranking to choose
-them, the simulation to test them.
+them, the simulation to test them; and it tests the robustness runs'
+controllers on their experiment's ``verdict_floors``.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import sys
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
@@ -19,6 +21,7 @@ from typing import Any
 from metawalker.experiments.backends import Backend, die_with_parent
 from metawalker.experiments.compare import compare_manifest, compare_tasks
 from metawalker.experiments.config import REPORT_SECTIONS
+from metawalker.experiments.floors import kept_outcomes, retest_and_keep
 from metawalker.experiments.plan import PAPER_EXPERIMENTS, packaged_configs, plan, write_manifest
 from metawalker.experiments.sweep import SweepOutcome, run_sweep
 from metawalker.experiments.transfer import (
@@ -103,37 +106,44 @@ def _evaluate(out: Path, run_id: str, settings: TransferSettings) -> str:
     return run_id
 
 
-def evaluate_candidates(out: Path, *, workers: int = 1, progress: bool = False) -> list[str]:
-    """Evaluate the pending download candidates (kept in ``OUT/transfer/``), ``workers`` at a time.
+def _retest(out: Path, run_id: str, floors: int) -> str:
+    retest_and_keep(out, run_id, floors)
+    return run_id
 
-    Returns the candidates that could not be evaluated (a warning on stderr names each);
-    the report shows them as not evaluated.
-    """
+
+def _run_jobs(
+    jobs: list[tuple[str, Callable[..., str], tuple[Any, ...]]],
+    what: str,
+    unit: str,
+    workers: int,
+    progress: bool,
+) -> list[str]:
+    """Run ``(name, function, args)`` jobs, ``workers`` processes at a time; the names that failed
+    (a warning on stderr says why for each)."""
     from tqdm import tqdm
 
-    jobs = pending_candidates(out)
     failed: list[str] = []
     if not jobs:
         return failed
-    bar = tqdm(total=len(jobs), unit="walker", desc="download candidates", disable=not progress)
+    bar = tqdm(total=len(jobs), unit=unit, desc=what, disable=not progress)
 
-    def fail(run_id: str, exc: BaseException) -> None:
-        failed.append(run_id)
-        print(f"warning: download candidate {run_id} not evaluated: {exc}", file=sys.stderr)
+    def fail(name: str, exc: BaseException) -> None:
+        failed.append(name)
+        print(f"warning: {what}: {name} not evaluated: {exc}", file=sys.stderr)
 
     if workers <= 1 or len(jobs) == 1:
-        for run_id, settings in jobs:
+        for name, fn, fn_args in jobs:
             try:
-                _evaluate(out, run_id, settings)
+                fn(*fn_args)
             except Exception as exc:
-                fail(run_id, exc)
+                fail(name, exc)
             bar.update(1)
     else:
         context = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
         with ProcessPoolExecutor(
             min(workers, len(jobs)), mp_context=context, initializer=die_with_parent, initargs=(os.getpid(),)
         ) as pool:
-            futures = {pool.submit(_evaluate, out, run_id, settings): run_id for run_id, settings in jobs}
+            futures = {pool.submit(fn, *fn_args): name for name, fn, fn_args in jobs}
             for future in as_completed(futures):
                 try:
                     future.result()
@@ -144,11 +154,49 @@ def evaluate_candidates(out: Path, *, workers: int = 1, progress: bool = False) 
     return failed
 
 
+def evaluate_candidates(out: Path, *, workers: int = 1, progress: bool = False) -> list[str]:
+    """Evaluate the pending download candidates (kept in ``OUT/transfer/``), ``workers`` at a time.
+
+    Returns the candidates that could not be evaluated (a warning on stderr names each);
+    the report shows them as not evaluated.
+    """
+    jobs = [(run_id, _evaluate, (out, run_id, settings)) for run_id, settings in pending_candidates(out)]
+    return _run_jobs(jobs, "download candidates", "walker", workers, progress)
+
+
+def pending_retests(out: Path) -> list[tuple[str, int]]:
+    """The finished robustness runs of a results folder, with their experiment's ``verdict_floors``,
+    whose outcomes on those floors are missing or stale (:mod:`metawalker.experiments.floors`)."""
+    manifest = read_json(out / "manifest.json")
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("experiments"), list):
+        return []  # build_report says what is wrong with it
+    corrupt = check_runs(ResultsStore(out))
+    jobs: dict[tuple[str, int], None] = {}
+    for exp in manifest["experiments"]:
+        floors = int((exp.get("experiment") or {}).get("verdict_floors", 0) or 0)
+        if exp.get("kind") != "robustness" or floors <= 0:
+            continue
+        for run in analysis.load_runs(out, [r for r in exp["run_ids"] if r not in corrupt]):
+            if run.evaluation is not None and kept_outcomes(out, run.run_id, floors) is None:
+                jobs[run.run_id, floors] = None
+    return list(jobs)
+
+
+def retest_on_verdict_floors(out: Path, *, workers: int = 1, progress: bool = False) -> list[str]:
+    """Test the robustness runs' controllers on their experiment's ``verdict_floors`` (kept in
+    ``OUT/floors<N>-seed<S>/``), ``workers`` at a time; the runs that could not be tested (a
+    warning on stderr names each): the report judges their height on the ``eval_floors``."""
+    jobs = [(run_id, _retest, (out, run_id, floors)) for run_id, floors in pending_retests(out)]
+    return _run_jobs(jobs, "verdict floors", "controller", workers, progress)
+
+
 def write_report(out: str | Path, *, workers: int = 1, progress: bool = False) -> Path:
-    """Evaluate the pending download candidates, then (re)write the report of ``out``."""
+    """Evaluate the pending download candidates, test the robustness runs on their verdict floors,
+    then (re)write the report of ``out``."""
     out = Path(out)
     if (out / "manifest.json").is_file():
         evaluate_candidates(out, workers=workers, progress=progress)
+        retest_on_verdict_floors(out, workers=workers, progress=progress)
     return build_report(out)
 
 

@@ -24,11 +24,13 @@ how its download candidates are chosen: ``transfer_top`` walkers per problem
 ``transfer_seed``.
 
 Kind-specific keys: ``robustness`` takes ``heights_cm`` (list), ``eval_floors``
-(floors each learned walker and the PD controller are tested on) and
-``eval_seed``; ``ramp`` takes ``slopes_deg``, ``flat_minutes`` and
-``ramp_start_m``. Loading validates everything and names the key path of the
-first problem (e.g. ``fig5.toml: experiment.seeds: expected an integer or a
-list of integers, got 'many'``).
+(floors each learned walker and the PD controller are tested on),
+``eval_seed`` and ``verdict_floors`` (after the sweep, the same controllers on
+that many floors of ``eval_seed``, the report's verdict; 0: none); ``ramp``
+takes ``slopes_deg``, ``flat_minutes`` and ``ramp_start_m``. Loading
+validates everything and names the key path of the first problem (e.g.
+``fig5.toml: experiment.seeds: expected an integer or a list of integers,
+got 'many'``).
 """
 
 from __future__ import annotations
@@ -81,6 +83,10 @@ class Experiment:
     :param heights_cm: ``robustness``: maximum tile heights (cm).
     :param eval_floors: ``robustness``: random floors each controller is tested on.
     :param eval_seed: ``robustness``: seed of those floors.
+    :param verdict_floors: ``robustness``: after the sweep, test the same controllers again on the
+        first this many floors of ``eval_seed`` (at least ``eval_floors``; the runs' own floors come
+        first) and judge learned against PD on them (:mod:`metawalker.experiments.floors`); not part
+        of the run ids, so raising it tests again without learning again. 0: judge on ``eval_floors``.
     :param slopes_deg: ``ramp``: ramp slopes (degrees, positive uphill).
     :param flat_minutes: ``ramp``: minutes on the flat floor before the ramp.
     :param ramp_start_m: ``ramp``: where the ramp starts (m).
@@ -107,6 +113,7 @@ class Experiment:
     heights_cm: tuple[float, ...] = ()
     eval_floors: int = 20
     eval_seed: int = 1000
+    verdict_floors: int = 0
     slopes_deg: tuple[float, ...] = ()
     flat_minutes: float = 30.0
     ramp_start_m: float = 2.0
@@ -162,6 +169,12 @@ class Experiment:
                 raise FieldError("eval_floors", f"must be in [1, {MAX_EVAL_FLOORS}], got {self.eval_floors}")
             if not 0 <= self.eval_seed <= MAX_SEED:
                 raise FieldError("eval_seed", f"must be in [0, 2^63 - 1], got {self.eval_seed}")
+            if self.verdict_floors and not self.eval_floors <= self.verdict_floors <= MAX_EVAL_FLOORS:
+                raise FieldError(
+                    "verdict_floors",
+                    f"must be 0 or in [eval_floors = {self.eval_floors}, {MAX_EVAL_FLOORS}], "
+                    f"got {self.verdict_floors}",
+                )
         if self.kind == "ramp":
             if not self.slopes_deg:
                 raise FieldError("slopes_deg", "a ramp experiment needs slopes")

@@ -27,9 +27,16 @@ from typing import Any
 
 import numpy as np
 
+from metawalker.experiments.floors import floor_outcomes
 from metawalker.experiments.transfer import walked_all
 from metawalker.io.files import read_json
-from metawalker.report.stats import Interval, bootstrap_interval, kendall_tau, wilson_interval
+from metawalker.report.stats import (
+    Interval,
+    bootstrap_interval,
+    kendall_tau,
+    two_way_bootstrap_interval,
+    wilson_interval,
+)
 
 FULL_FOOTSTEPS = 16
 STEADY_FRACTION = 0.25
@@ -370,9 +377,11 @@ def versus_pd(row: dict[str, Any]) -> str:
 
     ``better`` (the learned interval lies wholly above the PD's), ``worse``
     (wholly below), ``overlap``, or ``undecided`` (no PD evaluation, or fewer
-    than :data:`MIN_VERDICT_N` learned seeds). ``row`` is a row of :func:`robustness`.
+    than :data:`MIN_VERDICT_N` learned seeds). ``row`` is a row of :func:`robustness`:
+    judged on its ``verdict_floors`` when it has them, else on the runs' own floors.
     """
-    ci, pd_ci = row.get("learned_mean_ci"), row.get("pd_ci")
+    judged = row.get("verdict_floors") or row
+    ci, pd_ci = judged.get("learned_mean_ci"), judged.get("pd_ci")
     if ci is None or pd_ci is None or ci[2] < MIN_VERDICT_N:
         return "undecided"
     if ci[0] > pd_ci[1]:
@@ -382,13 +391,65 @@ def versus_pd(row: dict[str, Any]) -> str:
     return "overlap"
 
 
-def robustness(runs: list[Run]) -> dict[str, Any]:
-    """Success rates of learned walkers and of the PD controller per tile height."""
+def _on_verdict_floors(runs: list[Run], retests: dict[str, dict[str, Any]]) -> dict[str, Any] | None:
+    """One height's learned walkers and PD on their verdict floors (``retests``: outcomes per run id),
+    or ``None`` unless every run of the height has them, on the same floors.
+
+    Learned: the mean success with a bootstrap that resamples seeds and floors independently;
+    PD: Wilson over its floors; learned - PD: the same bootstrap, paired on the floors."""
+    kept = [retests.get(r.run_id) for r in runs]
+    if not runs or any(k is None for k in kept) or len({(k["floors"], k["eval_seed"]) for k in kept}) != 1:
+        return None
+    learned = [
+        floor_outcomes(k, int(r.config["max_footsteps"]))
+        for r, k in zip(runs, kept, strict=True)
+        if r.kind != "pd_eval"
+    ]
+    pd = [
+        floor_outcomes(k, int(r.config["max_footsteps"]))
+        for r, k in zip(runs, kept, strict=True)
+        if r.kind == "pd_eval"
+    ]
+    if not learned:
+        return None
+    mat = np.array(learned)
+    both = two_way_bootstrap_interval(mat)
+    out: dict[str, Any] = {
+        "floors": int(kept[0]["floors"]),
+        "eval_seed": int(kept[0]["eval_seed"]),
+        "learned_mean": both.estimate,
+        "learned_mean_ci": _ci(both),
+        "pd": None,
+        "pd_ci": None,
+        "learned_minus_pd": None,
+        "learned_minus_pd_ci": None,
+    }
+    if pd:
+        wins = int(pd[0].sum())
+        diff = two_way_bootstrap_interval(mat, pd[0])
+        out |= {
+            "pd": wins / pd[0].size,
+            "pd_counts": (wins, int(pd[0].size)),
+            "pd_ci": _ci(wilson_interval(wins, int(pd[0].size))),
+            "learned_minus_pd": diff.estimate,
+            "learned_minus_pd_ci": _ci(diff),
+        }
+    return out
+
+
+def robustness(runs: list[Run], retests: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """Success rates of learned walkers and of the PD controller per tile height.
+
+    ``retests``: the runs' outcomes on their experiment's verdict floors, by run id
+    (:func:`metawalker.experiments.floors.kept_outcomes`); a height whose runs all have them
+    gets ``verdict_floors`` (:func:`_on_verdict_floors`), and its verdict is judged on them."""
     by_height: dict[float, dict[str, Any]] = {}
+    runs_at: dict[float, list[Run]] = {}
     for r in runs:
         if r.evaluation is None:
             continue
         h = float(r.evaluation["height_cm"])
+        runs_at.setdefault(h, []).append(r)
         row = by_height.setdefault(
             h, {"height_cm": h, "learned": [], "pd": None, "learned_walked": 0, "learned_runs": 0}
         )
@@ -403,15 +464,22 @@ def robustness(runs: list[Run]) -> dict[str, Any]:
     for h in sorted(by_height):
         row = by_height[h]
         rates = row["learned"]
+        row["floors"] = max(len(r.evaluation["runs"]) for r in runs_at[h])
         row["learned_mean"] = statistics.fmean(rates) if rates else None
         row["learned_mean_ci"] = _ci(bootstrap_interval(rates))
         row["learned_best"] = max(rates) if rates else None
         row["pd_ci"] = _ci(wilson_interval(*row["pd_counts"])) if row.get("pd_counts") else None
+        row["verdict_floors"] = _on_verdict_floors(runs_at[h], retests) if retests else None
         row["versus_pd"] = versus_pd(row)
         rows.append(row)
 
     def largest(key: str) -> float | None:
-        ok = [row["height_cm"] for row in rows if row[key] is not None and row[key] >= COPES_RATE]
+        ok = [
+            row["height_cm"]
+            for row in rows
+            if (row["verdict_floors"] or row)[key] is not None
+            and (row["verdict_floors"] or row)[key] >= COPES_RATE
+        ]
         return max(ok) if ok else None
 
     return {
@@ -613,7 +681,8 @@ def claims(
         at = [r for r in rob["rows"] if abs(r["height_cm"] - robust_cm) < 1e-9]
         if at:
             r = at[0]
-            ci, pd_ci = r.get("learned_mean_ci"), r.get("pd_ci")
+            judged = r.get("verdict_floors") or r
+            ci, pd_ci = judged.get("learned_mean_ci"), judged.get("pd_ci")
             if ci is None or ci[2] < MIN_VERDICT_N:
                 copes = "undecided"
             else:
@@ -621,7 +690,7 @@ def claims(
             out.append(
                 {
                     "claim": f"learning copes with {robust_cm:g} cm tiles",
-                    "ours": r["learned_mean"],
+                    "ours": judged["learned_mean"],
                     "ci": ci,
                     "verdict": copes,
                 }
@@ -630,10 +699,10 @@ def claims(
             out.append(
                 {
                     "claim": f"learning copes better than Meta's PD at {robust_cm:g} cm",
-                    "ours": r["learned_mean"],
+                    "ours": judged["learned_mean"],
                     "ci": ci,
                     "verdict": better,
-                    "pd": r["pd"],
+                    "pd": judged["pd"],
                     "pd_ci": pd_ci,
                 }
             )

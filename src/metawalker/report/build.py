@@ -22,6 +22,7 @@ import numpy as np
 
 from metawalker import __version__
 from metawalker.experiments.config import REPORT_SECTIONS
+from metawalker.experiments.floors import kept_outcomes
 from metawalker.experiments.transfer import cached_candidate, candidate_settings
 from metawalker.io.files import read_json, write_json_atomic, write_text_atomic
 from metawalker.io.store import FolderBusyError, ResultsStore, folder_lock
@@ -376,8 +377,14 @@ def _download_candidates(rep: _Report, runs: list[analysis.Run], exp: dict[str, 
     rep.add(text)
 
 
-def _robustness(rep: _Report, runs: list[analysis.Run]) -> None:
-    rob = analysis.robustness(runs)
+def _robustness(rep: _Report, runs: list[analysis.Run], exp: dict[str, Any]) -> None:
+    floors = int((exp.get("experiment") or {}).get("verdict_floors", 0) or 0)
+    retests = {}
+    if floors:
+        for r in runs:
+            if r.evaluation is not None and (kept := kept_outcomes(rep.out, r.run_id, floors)) is not None:
+                retests[r.run_id] = kept
+    rob = analysis.robustness(runs, retests)
     rep.put("robustness", rob)
     if not rob["rows"]:
         rep.add("No finished robustness runs yet.")
@@ -387,34 +394,54 @@ def _robustness(rep: _Report, runs: list[analysis.Run]) -> None:
         "Success rate (16 footsteps) on fixed random tile floors: learned walkers, each having "
         "learned on floors of that height, against Meta's PD controller on the same floors.",
     )
-    rows = [
-        [
+    on_more = floors > 0
+    rows = []
+    for r in rob["rows"]:
+        row = [
             _f(r["height_cm"], "g"),
             f"{r['learned_walked']}/{r['learned_runs']}",
             f"{_f(r['learned_mean'], '.2f')} {_ci(r.get('learned_mean_ci'), '.2f')}",
             _f(r["learned_best"], ".2f"),
             f"{_f(r['pd'], '.2f')} {_ci(r.get('pd_ci'), '.2f')}",
-            r["versus_pd"],
         ]
-        for r in rob["rows"]
+        if on_more:
+            v = r["verdict_floors"]
+            row += (
+                ["not tested yet"] * 3
+                if v is None
+                else [
+                    f"{_f(v['learned_mean'], '.3f')} {_ci(v['learned_mean_ci'], '.3f')}",
+                    f"{_f(v['pd'], '.3f')} {_ci(v['pd_ci'], '.3f')}",
+                    f"{_f(v['learned_minus_pd'], '+.3f')} {_ci(v['learned_minus_pd_ci'], '+.3f')}",
+                ]
+            )
+        rows.append([*row, r["versus_pd"]])
+    eval_floors = max(r["floors"] for r in rob["rows"])
+    header = [
+        "max tile height [cm]",
+        "learned to walk",
+        f"learned: mean success, {eval_floors} floors",
+        "learned: best seed",
+        f"PD: success, {eval_floors} floors",
     ]
-    rep.add(
-        _table(
-            [
-                "max tile height [cm]",
-                "learned to walk",
-                "learned: mean success",
-                "learned: best seed",
-                "PD: success",
-                "learned against PD",
-            ],
-            rows,
-        )
+    if on_more:
+        header += [
+            f"learned, {floors} floors",
+            f"PD, {floors} floors",
+            f"learned - PD, {floors} floors",
+        ]
+    rep.add(_table([*header, "learned against PD"], rows))
+    judged = (
+        f"Learned against PD: judged on the {floors} verdict floors where they were tested (the "
+        f"experiment's own {eval_floors} come first and repeat the runs' outcomes; the learned mean's "
+        "interval there resamples seeds and floors, learned - PD is paired on the floors), else on the "
+        f"{eval_floors}: better or worse when the two intervals do not overlap"
+        if on_more
+        else "Learned against PD: better or worse when the two intervals do not overlap"
     )
     rep.add(
         "Brackets: 95 % intervals (a bootstrap over the learned seeds; Wilson over the PD's floors). "
-        "Learned against PD: better or worse when the two intervals do not overlap, undecided with "
-        f"fewer than {analysis.MIN_VERDICT_N} learned seeds. "
+        f"{judged}, undecided with fewer than {analysis.MIN_VERDICT_N} learned seeds. "
         f"Largest height coped with (success rate >= {rob['threshold']:.0%}): learned "
         f"{_f(rob['learned_copes_cm'], 'g')} cm, PD {_f(rob['pd_copes_cm'], 'g')} cm. The paper: learning "
         f"copes up to {paper.ROBUSTNESS_CM:g} cm, slightly better than the real robot with its PD controller."
@@ -679,7 +706,7 @@ def build_report(out: str | Path) -> Path:
             elif section == "long_runs":
                 _convergence(rep, runs)
             elif section == "robustness":
-                _robustness(rep, runs)
+                _robustness(rep, runs, exp)
             elif section == "ramp":
                 _ramp(rep, exp, runs)
     verdicts = [

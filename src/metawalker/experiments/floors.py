@@ -1,0 +1,130 @@
+"""Robustness runs tested again on more evaluation floors, without learning again.
+
+A robustness run tests its controller (a learned walker's final policy, or
+Meta's PD) on the experiment's ``eval_floors`` fixed random floors as part of
+the run (``evaluation.json``; the floors are part of its run id). Twenty floors
+give a success rate an interval of about +-0.17, too wide to decide "slightly
+better than the PD". An experiment's ``verdict_floors = N`` has the same
+controllers tested again after the sweep on the first N floors of the same
+evaluation seed: the run's own floors come first, and their outcomes must
+repeat ``evaluation.json`` outcome for outcome (else the folder was made by
+another model or version, and the test is refused). The outcomes are kept in
+``OUT/floors<N>-seed<S>/<run_id>.json`` with the policy file's SHA-256, so
+each controller is tested once; the report judges on them.
+``scripts/more_floors.py`` does the same for any results folder.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from metawalker import __version__
+from metawalker.experiments.tasks import Task, evaluate_on_floors, evaluated_controller
+from metawalker.experiments.transfer import file_sha256
+from metawalker.io.files import read_json, write_json_atomic
+
+
+class FloorsMismatchError(RuntimeError):
+    """A controller's first floors do not repeat the outcomes its run recorded."""
+
+
+def floors_path(out: Path, run_id: str, floors: int, eval_seed: int) -> Path:
+    """Where a results folder keeps run ``run_id``'s outcomes on ``floors`` floors of ``eval_seed``."""
+    return Path(out) / f"floors{floors}-seed{eval_seed}" / f"{run_id}.json"
+
+
+def policy_digest(folder: Path, kind: str) -> str | None:
+    """SHA-256 of a ``learn_eval`` run's policy file; ``None`` for Meta's PD (``pd_eval``)."""
+    return file_sha256(Path(folder) / "policy.npz") if kind == "learn_eval" else None
+
+
+def repeats_evaluation(new: dict[str, Any], old: dict[str, Any]) -> bool:
+    """Whether the first floors of ``new`` give the footsteps of the run's own ``evaluation.json``."""
+    n = len(old["runs"])
+    return len(new["runs"]) >= n and [r["footsteps"] for r in new["runs"][:n]] == [
+        r["footsteps"] for r in old["runs"]
+    ]
+
+
+def floor_outcomes(evaluation: dict[str, Any], max_footsteps: int) -> np.ndarray:
+    """1.0 for each floor walked to ``max_footsteps`` footsteps, else 0.0 (in floor order)."""
+    return np.array([r["footsteps"] >= max_footsteps for r in evaluation["runs"]], dtype=float)
+
+
+def _run_files(folder: Path) -> tuple[Task, dict[str, Any]]:
+    task = Task.from_dict(read_json(folder / "task.json"))
+    if task.kind not in ("learn_eval", "pd_eval"):
+        raise ValueError(f"{folder.name}: a {task.kind!r} run was not tested on floors")
+    return task, read_json(folder / "evaluation.json")
+
+
+def retest(folder: Path, floors: int) -> dict[str, Any]:
+    """The controller of finished run ``folder`` on the first ``floors`` floors of its evaluation seed.
+
+    Raises :class:`FloorsMismatchError` if its first floors do not repeat ``evaluation.json``.
+    """
+    folder = Path(folder)
+    task, old = _run_files(folder)
+    if floors < len(old["runs"]):
+        raise ValueError(f"{floors} floors are fewer than the {len(old['runs'])} {folder.name} was tested on")
+    seed = int(task.params["eval_seed"])
+    ev = evaluate_on_floors(
+        evaluated_controller(task, folder), task.config, task.params["height_cm"] / 100.0, floors, seed
+    )
+    if not repeats_evaluation(ev, old):
+        raise FloorsMismatchError(
+            f"{folder.name}: its first {len(old['runs'])} floors do not repeat the run's evaluation.json: "
+            "the results folder was made by another model or version of metawalker; test it with that version"
+        )
+    return {
+        "run_id": task.run_id,
+        "kind": task.kind,
+        "seed": task.config.seed,
+        "policy_sha256": policy_digest(folder, task.kind),
+        "metawalker": __version__,
+    } | ev
+
+
+def kept_outcomes(out: Path, run_id: str, floors: int) -> dict[str, Any] | None:
+    """The kept outcomes of run ``run_id`` on ``floors`` floors, or ``None`` if missing or stale
+    (another policy file, or first floors that no longer repeat the run's evaluation)."""
+    folder = Path(out) / "runs" / run_id
+    try:
+        task, old = _run_files(folder)
+        seed = int(task.params["eval_seed"])
+        kept = read_json(floors_path(out, run_id, floors, seed))
+        ok = (
+            isinstance(kept, dict)
+            and kept.get("floors") == floors
+            and kept.get("eval_seed") == seed
+            and kept.get("policy_sha256", "") == policy_digest(folder, task.kind)
+            and repeats_evaluation(kept, old)
+        )
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return kept if ok else None
+
+
+def retest_and_keep(out: Path, run_id: str, floors: int) -> dict[str, Any]:
+    """:func:`retest` for run ``run_id`` of results folder ``out``, computed once and kept."""
+    kept = kept_outcomes(out, run_id, floors)
+    if kept is not None:
+        return kept
+    ev = retest(Path(out) / "runs" / run_id, floors)
+    write_json_atomic(floors_path(out, run_id, floors, int(ev["eval_seed"])), ev)
+    return ev
+
+
+__all__ = [
+    "FloorsMismatchError",
+    "floor_outcomes",
+    "floors_path",
+    "kept_outcomes",
+    "policy_digest",
+    "repeats_evaluation",
+    "retest",
+    "retest_and_keep",
+]
