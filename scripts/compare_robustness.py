@@ -15,11 +15,10 @@ intervals of each experiment's mean can overlap while the paired change does not
 from __future__ import annotations
 
 import argparse
-import json
 from collections import defaultdict
 from pathlib import Path
 
-from metawalker.report.analysis import load_runs
+from metawalker.report.analysis import load_runs, manifest_experiments
 from metawalker.report.stats import bootstrap_interval
 
 
@@ -39,16 +38,11 @@ def main() -> None:
     parser.add_argument("results", type=Path, help="a results folder (with manifest.json)")
     parser.add_argument("--baseline", required=True, help="the baseline experiment's name")
     args = parser.parse_args()
-    manifest_path = args.results / "manifest.json"
-    if not manifest_path.is_file():
-        parser.error(f"{manifest_path}: no such file (a folder written by metawalker sweep)")
-    experiments = {
-        e["name"]: e["run_ids"]
-        for e in json.loads(manifest_path.read_text())["experiments"]
-        if e["kind"] == "robustness"
-    }
-    if args.baseline not in experiments:
-        parser.error(f"no robustness experiment {args.baseline!r} in {manifest_path}: {sorted(experiments)}")
+    try:
+        manifest_experiments(args.results, "robustness", [args.baseline])
+        experiments = {e["name"]: e["run_ids"] for e in manifest_experiments(args.results, "robustness")}
+    except ValueError as exc:
+        parser.error(str(exc))
     rates = {name: success_by_seed(args.results, ids) for name, ids in experiments.items()}
     base = rates[args.baseline]
     for name, by_height in rates.items():

@@ -16,10 +16,9 @@ long run cannot tell it from noise.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
-from metawalker.report.analysis import FULL_FOOTSTEPS, load_runs, window_performance
+from metawalker.report.analysis import FULL_FOOTSTEPS, load_runs, manifest_experiments, window_performance
 from metawalker.report.stats import bootstrap_interval
 
 MEASURES = (
@@ -70,17 +69,11 @@ def main() -> None:
     parser.add_argument("--experiments", nargs="+", help="experiment names (default: all in the folder)")
     parser.add_argument("--windows", nargs=2, type=_window, default=[(20.0, 30.0), (50.0, 60.0)])
     args = parser.parse_args()
-    manifest = args.results / "manifest.json"
-    if not manifest.is_file():
-        parser.error(f"{manifest}: not found; pass a folder written by reproduce or sweep")
-    experiments = json.loads(manifest.read_text())["experiments"]
-    names = [e["name"] for e in experiments]
-    for name in args.experiments or []:
-        if name not in names:
-            parser.error(f"{name!r}: no such experiment in {manifest} (it has: {', '.join(names)})")
+    try:
+        experiments = manifest_experiments(args.results, names=args.experiments or ())
+    except ValueError as exc:
+        parser.error(str(exc))
     for exp in experiments:
-        if args.experiments and exp["name"] not in args.experiments:
-            continue
         runs = [r for r in load_runs(args.results, exp["run_ids"]) if r.kind == "learn"]
         for problem in sorted({r.problem for r in runs}):
             of_problem = [r for r in runs if r.problem == problem]

@@ -41,7 +41,7 @@ import numpy as np
 
 from metawalker.experiments.config import MAX_EVAL_FLOORS
 from metawalker.experiments.floors import FloorsMismatchError, floor_outcomes, kept_outcomes, retest_and_keep
-from metawalker.report.analysis import Run, load_runs
+from metawalker.report.analysis import Run, load_runs, manifest_experiments
 from metawalker.report.stats import Interval, two_way_bootstrap_interval, wilson_interval
 
 FEW_SEEDS = 5
@@ -70,22 +70,12 @@ def main() -> None:
         parser.error(f"--floors must be in [1, {MAX_EVAL_FLOORS}], got {args.floors}")
     if args.workers < 1:
         parser.error(f"--workers must be at least 1, got {args.workers}")
-    manifest_path = args.results / "manifest.json"
+    wanted = [*(args.experiments or ()), *([args.baseline] if args.baseline else [])]
     try:
-        listed = json.loads(manifest_path.read_text())["experiments"]
-        experiments = [e for e in listed if e["kind"] == "robustness"]
-    except FileNotFoundError:
-        parser.error(f"{manifest_path}: no such file (a folder written by metawalker sweep)")
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        parser.error(f"{manifest_path}: not a sweep's manifest ({exc!r}); rewrite it with metawalker sweep")
-    if not experiments:
-        parser.error(f"{manifest_path}: no robustness experiment")
-    names = [e["name"] for e in experiments]
-    for name in [*(args.experiments or ()), *([args.baseline] if args.baseline else [])]:
-        if name not in names:
-            parser.error(f"no robustness experiment {name!r} in {manifest_path}: {sorted(names)}")
-    if args.experiments:
-        experiments = [e for e in experiments if e["name"] in args.experiments or e["name"] == args.baseline]
+        named = manifest_experiments(args.results, "robustness", wanted)
+        experiments = named if args.experiments else manifest_experiments(args.results, "robustness")
+    except ValueError as exc:
+        parser.error(str(exc))
 
     # Every finished evaluated run at the chosen heights, once even if two experiments share it.
     runs_of: dict[str, list[Run]] = {}

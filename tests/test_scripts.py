@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
@@ -131,3 +132,41 @@ def test_more_floors_repeats_the_evaluation_and_adds_floors(two_robustness_exper
     assert bad.returncode == 2 and "no robustness experiment 'other'" in bad.stderr
     none = subprocess.run([*cmd, "--heights", "0.5"], capture_output=True, text=True)
     assert none.returncode == 2 and "no finished robustness runs to test" in none.stderr
+
+
+def test_learning_speed_medians_count_a_seed_that_never_walked_as_its_run(tmp_path: Path) -> None:
+    from metawalker.experiments.backends import LocalBackend
+    from metawalker.pipeline import run_experiments
+
+    files = []
+    for name, reward in (("base", 10.0), ("more", 50.0)):
+        path = tmp_path / f"{name}.toml"
+        path.write_text(
+            f'[experiment]\nname = "{name}"\nkind = "learning"\nproblems = ["walk"]\nseeds = [31, 0]\n'
+            f"minutes = 1.5\n[run]\nwalk_footstep_reward = {reward}\n"
+        )
+        files.append(path)
+    out = tmp_path / "out"
+    outcome, _ = run_experiments(files, "default", out, LocalBackend(2), progress=False)
+    assert not outcome.failed
+    cmd = [sys.executable, str(SCRIPTS / "learning_speed.py"), str(out)]
+    run = subprocess.run([*cmd, "--baseline", "base", "--json"], capture_output=True, text=True, check=True)
+    rows = {r["experiment"]: r for r in map(json.loads, run.stdout.splitlines())}
+    run_ids = {
+        e["name"]: e["run_ids"] for e in json.loads((out / "manifest.json").read_text())["experiments"]
+    }
+    for name, row in rows.items():
+        summaries = [json.loads((out / "runs" / rid / "summary.json").read_text()) for rid in run_ids[name]]
+        minutes = [s["first_walk_minutes"] or s["learning_time_min"] for s in summaries]
+        assert row["seeds"] == 2 and row["walked"] == sum(
+            s["first_walk_minutes"] is not None for s in summaries
+        )
+        assert row["median"][0] == pytest.approx(float(np.median(minutes)))
+    assert "against_baseline" not in rows["base"] and rows["more"]["paired_seeds"] == 2
+    assert rows["more"]["walked_first"] + rows["more"]["walked_later"] <= 2
+    text = subprocess.run([*cmd, "--baseline", "base"], capture_output=True, text=True, check=True).stdout
+    assert text.startswith("base, walk: walked ") and "against base (2 seeds)" in text
+    bad = subprocess.run([*cmd, "--baseline", "other"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "no learning experiment 'other'" in bad.stderr
+    none = subprocess.run([*cmd[:2], str(tmp_path)], capture_output=True, text=True)
+    assert none.returncode == 2 and "no such file" in none.stderr

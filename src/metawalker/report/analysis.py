@@ -136,6 +136,31 @@ def load_runs(root: Path, run_ids: Iterable[str]) -> list[Run]:
     return out
 
 
+def manifest_experiments(
+    out: Path, kind: str | None = None, names: Iterable[str] = ()
+) -> list[dict[str, Any]]:
+    """The experiments a results folder's ``manifest.json`` lists (of ``kind`` if given; those named
+    in ``names`` if any); ``ValueError`` with what to do when there is no such folder, manifest or
+    experiment."""
+    path = Path(out) / "manifest.json"
+    what = f"{kind} experiment" if kind else "experiment"
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file (a folder written by metawalker sweep or reproduce)")
+    try:
+        listed = read_json(path)["experiments"]
+        experiments = [e for e in listed if kind is None or e["kind"] == kind]
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{path}: not a sweep's manifest ({exc}); sweep into the folder again") from None
+    if not experiments:
+        raise ValueError(f"{path}: no {what}")
+    have = [e["name"] for e in experiments]
+    for name in names:
+        if name not in have:
+            raise ValueError(f"no {what} {name!r} in {path}: {sorted(have)}")
+    wanted = set(names)
+    return [e for e in experiments if not wanted or e["name"] in wanted]
+
+
 def _ci(interval: Interval | None) -> list[float] | None:
     """An interval as ``[low, high, n]`` for results.json (``None`` without data)."""
     return None if interval is None else [interval.low, interval.high, interval.n]
