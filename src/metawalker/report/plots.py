@@ -80,6 +80,32 @@ def robustness_plot(rob: dict[str, Any], path: Path) -> Path:
                 [r["height_cm"]] * len(r["learned"]), r["learned"], color=COLORS["walk"], s=10, alpha=0.35
             )
     ax.plot(h, pd, "s-", color=COLORS["speed"], lw=2, label="Meta's PD controller")
+    checked = [r for r in rows if r.get("verdict_floors")]
+    if checked:
+        n = checked[0]["verdict_floors"]["floors"]
+        for key, ci_key, color, marker, shift in (
+            ("learned_mean", "learned_mean_ci", COLORS["walk"], "o", -0.03),
+            ("pd", "pd_ci", COLORS["speed"], "s", 0.03),
+        ):
+            pts = [
+                (r["height_cm"], r["verdict_floors"]) for r in checked if r["verdict_floors"][key] is not None
+            ]
+            if not pts:
+                continue
+            x = [hh + shift for hh, _ in pts]
+            y = [v[key] for _, v in pts]
+            err = [[v[key] - v[ci_key][0] for _, v in pts], [v[ci_key][1] - v[key] for _, v in pts]]
+            ax.errorbar(
+                x,
+                y,
+                yerr=err,
+                fmt=marker,
+                mfc="none",
+                color=color,
+                capsize=3,
+                lw=1,
+                label=f"{'learned' if key == 'learned_mean' else 'PD'} on {n} floors (95 %)",
+            )
     ax.axhline(rob["threshold"], color="k", ls=":", lw=1)
     ax.axvline(1.0, color="#999999", ls="--", lw=1, label="paper: learning copes up to 1 cm")
     ax.set_ylim(-0.03, 1.03)
