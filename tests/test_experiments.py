@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from conftest import tiny_experiment
+from metawalker.cli import main
 from metawalker.configtools import ConfigError
 from metawalker.experiments import backends as backends_module
 from metawalker.experiments.backends import LocalBackend, RayBackend
@@ -385,6 +386,11 @@ def test_verdict_floors_test_the_robustness_runs_again_without_learning_again(tm
     assert again.finished == [] and len(again.skipped) == 2
     assert len(list((out / "floors6-seed1000").glob("*.json"))) == 2
     assert "learned - PD, 6 floors" in report.read_text()
+    # metawalker report tests what is missing again, in parallel.
+    for path in (out / "floors6-seed1000").glob("*.json"):
+        path.unlink()
+    assert main(["report", str(out), "--workers", "2"]) == 0
+    assert len(list((out / "floors6-seed1000").glob("*.json"))) == 2
     with pytest.raises(ConfigError, match="verdict_floors"):
         cfg.write_text(text.format(1))  # fewer than the runs' own 2
         load_experiment(cfg, "default")

@@ -835,7 +835,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     from metawalker.pipeline import write_report
 
     try:
-        path = write_report(args.results, progress=True)
+        path = write_report(args.results, workers=args.workers or os.cpu_count() or 1, progress=True)
     except FileNotFoundError as exc:
         raise UsageError(f"metawalker report: {exc}") from None
     print(f"report: {path}")
@@ -1200,9 +1200,17 @@ def build_parser() -> argparse.ArgumentParser:
     cp.set_defaults(func=cmd_compare)
 
     rpt = sub.add_parser(
-        "report", help="(re)write the report of a results folder (testing new download candidates first)"
+        "report",
+        help="(re)write the report of a results folder (testing new download candidates and verdict "
+        "floors first)",
     )
     rpt.add_argument("results", metavar="DIR", help="a folder written by reproduce or sweep")
+    rpt.add_argument(
+        "--workers",
+        type=_positive_int("--workers"),
+        default=None,
+        help="processes for those tests (default: all CPUs)",
+    )
     rpt.set_defaults(func=cmd_report)
 
     m = sub.add_parser("model", help="write the MJCF model (opens in MuJoCo's viewer)")
