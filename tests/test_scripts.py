@@ -57,25 +57,29 @@ def test_value_vs_return_command_line(learned_policy_file: Path, tmp_path: Path)
     assert junk.returncode == 2 and "not a readable policy file" in junk.stderr
 
 
-@pytest.fixture(scope="module")
-def two_robustness_experiments(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A results folder with two robustness experiments of one seed each, 2 evaluation floors."""
+def _swept(folder: Path, experiments: dict[str, str]) -> Path:
+    """``folder/out``, swept from experiment files ``{name: the rest of its [experiment] table}``."""
     from metawalker.experiments.backends import LocalBackend
     from metawalker.pipeline import run_experiments
 
-    tmp_path = tmp_path_factory.mktemp("robustness")
     files = []
-    for name, minutes in (("base", 0.2), ("change", 0.3)):
-        path = tmp_path / f"{name}.toml"
-        path.write_text(
-            f'[experiment]\nname = "{name}"\nkind = "robustness"\nproblems = ["walk"]\nseeds = 1\n'
-            f"minutes = {minutes}\nheights_cm = [1.0]\neval_floors = 2\n"
-        )
+    for name, rest in experiments.items():
+        path = folder / f"{name}.toml"
+        path.write_text(f'[experiment]\nname = "{name}"\nproblems = ["walk"]\n{rest}')
         files.append(path)
-    out = tmp_path / "out"
+    out = folder / "out"
     outcome, _ = run_experiments(files, "default", out, LocalBackend(2), progress=False)
     assert not outcome.failed
     return out
+
+
+@pytest.fixture(scope="module")
+def two_robustness_experiments(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A results folder with two robustness experiments of one seed each, 2 evaluation floors."""
+    rest = 'kind = "robustness"\nseeds = 1\nminutes = {}\nheights_cm = [1.0]\neval_floors = 2\n'
+    return _swept(
+        tmp_path_factory.mktemp("robustness"), {"base": rest.format(0.2), "change": rest.format(0.3)}
+    )
 
 
 def test_compare_robustness_pairs_the_seeds(two_robustness_experiments: Path) -> None:
@@ -135,20 +139,8 @@ def test_more_floors_repeats_the_evaluation_and_adds_floors(two_robustness_exper
 
 
 def test_learning_speed_medians_count_a_seed_that_never_walked_as_its_run(tmp_path: Path) -> None:
-    from metawalker.experiments.backends import LocalBackend
-    from metawalker.pipeline import run_experiments
-
-    files = []
-    for name, reward in (("base", 10.0), ("more", 50.0)):
-        path = tmp_path / f"{name}.toml"
-        path.write_text(
-            f'[experiment]\nname = "{name}"\nkind = "learning"\nproblems = ["walk"]\nseeds = [31, 0]\n'
-            f"minutes = 1.5\n[run]\nwalk_footstep_reward = {reward}\n"
-        )
-        files.append(path)
-    out = tmp_path / "out"
-    outcome, _ = run_experiments(files, "default", out, LocalBackend(2), progress=False)
-    assert not outcome.failed
+    rest = 'kind = "learning"\nseeds = [31, 0]\nminutes = 1.5\n[run]\nwalk_footstep_reward = {}\n'
+    out = _swept(tmp_path, {"base": rest.format(10.0), "more": rest.format(50.0)})
     cmd = [sys.executable, str(SCRIPTS / "learning_speed.py"), str(out)]
     run = subprocess.run([*cmd, "--baseline", "base", "--json"], capture_output=True, text=True, check=True)
     rows = {r["experiment"]: r for r in map(json.loads, run.stdout.splitlines())}
