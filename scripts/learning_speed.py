@@ -12,7 +12,9 @@ walked), with a 95 % bootstrap interval over the seeds::
 
 With ``--baseline``, each other experiment's median minus the baseline's,
 paired over the seeds both have (a bootstrap that resamples seeds, the same
-ones for both), and in how many of those seeds it walked first.
+ones for both), and in how many of those seeds it walked first (or walked
+where the baseline never did) and later; experiments whose runs are not as
+long as the baseline's are not paired.
 """
 
 from __future__ import annotations
@@ -82,6 +84,10 @@ def main() -> None:
     except ValueError as exc:
         parser.error(str(exc))
     walks = {e["name"]: first_walks(args.results, e["run_ids"]) for e in experiments}
+    lengths_of = {
+        e["name"]: {p: float(e["experiment"]["minutes"]) for p in e["experiment"]["problems"]}
+        for e in experiments
+    }
     if not any(walks.values()):
         parser.error(f"no finished learning runs in {args.results}")
     base = walks.get(args.baseline or "", {})
@@ -96,13 +102,20 @@ def main() -> None:
                 "median": median_interval(minutes),
             }
             paired = sorted(set(seeds) & set(base.get(problem, {})))
-            if name != args.baseline and paired:
-                a = [seeds[s][0] for s in paired]
-                b = [base[problem][s][0] for s in paired]
-                row["against_baseline"] = paired_difference(a, b)
+            lengths = {lengths_of[name][problem], lengths_of.get(args.baseline or "", {}).get(problem)}
+            if name != args.baseline and paired and len(lengths) > 1:
+                row["not_paired"] = "runs of other lengths than the baseline's: their never-walked differ"
+            elif name != args.baseline and paired:
+                a = [seeds[s] for s in paired]
+                b = [base[problem][s] for s in paired]
+                row["against_baseline"] = paired_difference([x for x, _ in a], [y for y, _ in b])
                 row["paired_seeds"] = len(paired)
-                row["walked_first"] = sum(x < y for x, y in zip(a, b, strict=True))
-                row["walked_later"] = sum(x > y for x, y in zip(a, b, strict=True))
+                row["walked_first"] = sum(
+                    wa and (not wb or x < y) for (x, wa), (y, wb) in zip(a, b, strict=True)
+                )
+                row["walked_later"] = sum(
+                    wb and (not wa or y < x) for (x, wa), (y, wb) in zip(a, b, strict=True)
+                )
             if args.json:
                 print(json.dumps(row))
                 continue
@@ -110,7 +123,9 @@ def main() -> None:
                 f"{name}, {problem}: walked {row['walked']}/{row['seeds']}, "
                 f"median minutes to the first walk {_fmt(row['median'])}"
             )
-            if "against_baseline" in row:
+            if "not_paired" in row:
+                line += f"; not paired with {args.baseline}: {row['not_paired']}"
+            elif "against_baseline" in row:
                 line += (
                     f"; against {args.baseline} ({row['paired_seeds']} seeds) "
                     f"{_fmt(row['against_baseline'], '+')}, first in {row['walked_first']}, "

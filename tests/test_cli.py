@@ -155,15 +155,17 @@ def test_learn_writes_its_folder_and_prints_json(tmp_path: Path, capsys: pytest.
 
 
 def test_learn_from_a_policy_keeps_its_seed_and_refuses_other_torques(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    out = tmp_path / "run"
-    assert main(["learn", "--seed", "5", "--minutes", "0.2", "--quiet", "--out", str(out)]) == 0
+    monkeypatch.chdir(tmp_path)
+    assert main(["learn", "--seed", "5", "--minutes", "0.2", "--quiet"]) == 0
     capsys.readouterr()
-    more = tmp_path / "more"
-    argv = ["learn", "--from", str(out / "policy.npz"), "--minutes", "0.2", "--json", "--out", str(more)]
+    # The policy's seed, and by default a folder of its own (not the one the policy is in).
+    argv = ["learn", "--from", "runs/walk-seed5/policy.npz", "--minutes", "1", "--json"]
     assert main(argv) == 0
-    assert json.loads(capsys.readouterr().out)["seed"] == 5
+    cont = json.loads(capsys.readouterr().out)
+    assert cont["seed"] == 5 and cont["out"] == str(Path("runs") / "walk-seed5-1min")
+    assert (tmp_path / "runs" / "walk-seed5" / "policy.npz").is_file()
     assert main([*argv, "--force", "--torque-limit-nm", "6"]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "torque" in err and "policy" in err

@@ -95,7 +95,7 @@ def test_fig5_and_table2_share_their_runs() -> None:
         ),
         (
             '[experiment]\nname = "x"\nkind = "robustness"\nheights_cm = [1]\nverdict_floors = 5\n',
-            "x.toml: experiment.verdict_floors: must be 0 or in [eval_floors = 20",
+            "x.toml: experiment.verdict_floors: must be 0 or more than eval_floors = 20",
         ),
         ('[experiment]\nname = "x"\n[run]\ncontrol_hz = "fast"\n', "x.toml: run.control_hz:"),
         ('[experiment]\nname = "x"\n[run.learner]\nalpha = 7\n', "x.toml: run.learner.alpha:"),

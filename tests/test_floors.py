@@ -61,3 +61,21 @@ def test_a_retest_refuses_a_run_whose_own_floors_it_does_not_repeat(tmp_path: Pa
     assert kept_outcomes(tmp_path, rid, 4) is None  # stale: no longer repeats the run
     with pytest.raises(FloorsMismatchError, match="another model or version"):
         retest_and_keep(tmp_path, rid, 4)
+
+
+def test_a_damaged_kept_file_is_stale_and_tested_again(tmp_path: Path) -> None:
+    rid = _pd_run(tmp_path)
+    kept = retest_and_keep(tmp_path, rid, 5)
+    path = tmp_path / "floors5-seed1000" / f"{rid}.json"
+    for damage in (
+        lambda d: d["runs"].pop(),  # fewer outcomes than floors
+        lambda d: d["runs"][4].pop("footsteps"),
+        lambda d: d.update(floors=6),
+    ):
+        data = json.loads(json.dumps(kept))
+        damage(data)
+        path.write_text(json.dumps(data))
+        assert kept_outcomes(tmp_path, rid, 5) is None
+    path.write_text("{not json")
+    assert kept_outcomes(tmp_path, rid, 5) is None
+    assert retest_and_keep(tmp_path, rid, 5) == kept  # mended

@@ -662,7 +662,11 @@ def cmd_learn(args: argparse.Namespace) -> int:
         raise UsageError(f"metawalker learn: {exc}") from None
     except ValueError as exc:
         raise UsageError(f"metawalker learn: cannot continue {args.from_file}: {exc}") from None
-    out = Path(args.out) if args.out else Path("runs") / f"{config.problem}-seed{config.seed}"
+    name = f"{config.problem}-seed{config.seed}"
+    if args.from_file:  # not the folder the policy came from: name it by the learning time behind it
+        total = t0 / 60.0 + config.minutes
+        name += f"-{round(total)}min" if total >= 1.0 else f"-{total:.2g}min"
+    out = Path(args.out) if args.out else Path("runs") / name
     from metawalker.io.store import NotOurFolderError, check_replaceable, staged_folder
 
     try:
@@ -1134,7 +1138,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="continue learning from this policy file",
     )
-    lp.add_argument("--out", metavar="DIR", default=None, help="output folder (default runs/PROBLEM-seedN)")
+    lp.add_argument(
+        "--out",
+        metavar="DIR",
+        default=None,
+        help="output folder (default runs/PROBLEM-seedN; with --from runs/PROBLEM-seedN-Mmin, M the "
+        "simulated minutes of learning behind the new policy)",
+    )
     lp.add_argument(
         "--force", action="store_true", help="replace an existing --out folder (once the new run is done)"
     )

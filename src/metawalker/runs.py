@@ -238,7 +238,7 @@ def check_coder_fits(coder: TileCoder, config: RunConfig) -> None:
             f"the policy's {coder.actions.size} torques span [{coder.actions.min():g}, "
             f"{coder.actions.max():g}] N m, the session's {actions.size} span [{actions.min():g}, "
             f"{actions.max():g}] N m: its weights belong to its own torques (keep the policy's "
-            "--torque-limit-nm)"
+            f"--torque-limit-nm {coder.actions.max():g})"
         )
 
 

@@ -84,7 +84,7 @@ class Experiment:
     :param eval_floors: ``robustness``: random floors each controller is tested on.
     :param eval_seed: ``robustness``: seed of those floors.
     :param verdict_floors: ``robustness``: after the sweep, test the same controllers again on the
-        first this many floors of ``eval_seed`` (at least ``eval_floors``; the runs' own floors come
+        first this many floors of ``eval_seed`` (more than ``eval_floors``; the runs' own floors come
         first) and judge learned against PD on them (:mod:`metawalker.experiments.floors`); not part
         of the run ids, so raising it tests again without learning again. 0: judge on ``eval_floors``.
     :param slopes_deg: ``ramp``: ramp slopes (degrees, positive uphill).
@@ -169,10 +169,10 @@ class Experiment:
                 raise FieldError("eval_floors", f"must be in [1, {MAX_EVAL_FLOORS}], got {self.eval_floors}")
             if not 0 <= self.eval_seed <= MAX_SEED:
                 raise FieldError("eval_seed", f"must be in [0, 2^63 - 1], got {self.eval_seed}")
-            if self.verdict_floors and not self.eval_floors <= self.verdict_floors <= MAX_EVAL_FLOORS:
+            if self.verdict_floors and not self.eval_floors < self.verdict_floors <= MAX_EVAL_FLOORS:
                 raise FieldError(
                     "verdict_floors",
-                    f"must be 0 or in [eval_floors = {self.eval_floors}, {MAX_EVAL_FLOORS}], "
+                    f"must be 0 or more than eval_floors = {self.eval_floors} (at most {MAX_EVAL_FLOORS}), "
                     f"got {self.verdict_floors}",
                 )
         if self.kind == "ramp":

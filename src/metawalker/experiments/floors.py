@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from metawalker import __version__
-from metawalker.experiments.tasks import Task, evaluate_on_floors, evaluated_controller
+from metawalker.experiments.tasks import Task, evaluate_on_floors, evaluated_controller, floors_result
 from metawalker.experiments.transfer import file_sha256
 from metawalker.io.files import read_json, write_json_atomic
 
@@ -64,21 +64,25 @@ def _run_files(folder: Path) -> tuple[Task, dict[str, Any]]:
 def retest(folder: Path, floors: int) -> dict[str, Any]:
     """The controller of finished run ``folder`` on the first ``floors`` floors of its evaluation seed.
 
-    Raises :class:`FloorsMismatchError` if its first floors do not repeat ``evaluation.json``.
+    The run's own floors are walked first and must repeat ``evaluation.json`` (else
+    :class:`FloorsMismatchError`, before the rest are walked).
     """
     folder = Path(folder)
     task, old = _run_files(folder)
-    if floors < len(old["runs"]):
-        raise ValueError(f"{floors} floors are fewer than the {len(old['runs'])} {folder.name} was tested on")
+    n = len(old["runs"])
+    if floors < n:
+        raise ValueError(f"{floors} floors are fewer than the {n} {folder.name} was tested on")
     seed = int(task.params["eval_seed"])
-    ev = evaluate_on_floors(
-        evaluated_controller(task, folder), task.config, task.params["height_cm"] / 100.0, floors, seed
-    )
-    if not repeats_evaluation(ev, old):
+    height_m = task.params["height_cm"] / 100.0
+    controller = evaluated_controller(task, folder)
+    own = evaluate_on_floors(controller, task.config, height_m, n, seed)
+    if not repeats_evaluation(own, old):
         raise FloorsMismatchError(
-            f"{folder.name}: its first {len(old['runs'])} floors do not repeat the run's evaluation.json: "
-            "the results folder was made by another model or version of metawalker; test it with that version"
+            f"{folder.name}: its first {n} floors do not repeat the run's evaluation.json: the results "
+            "folder was made by another model or version of metawalker; test it with that version"
         )
+    rest = evaluate_on_floors(controller, task.config, height_m, floors, seed, start=n)
+    ev = floors_result(height_m, seed, own["runs"] + rest["runs"], task.config.max_footsteps)
     return {
         "run_id": task.run_id,
         "kind": task.kind,
@@ -86,6 +90,23 @@ def retest(folder: Path, floors: int) -> dict[str, Any]:
         "policy_sha256": policy_digest(folder, task.kind),
         "metawalker": __version__,
     } | ev
+
+
+def _well_formed(kept: Any, floors: int, seed: int) -> bool:
+    """Whether a kept file has the form :func:`retest` writes, for these floors."""
+    runs = kept.get("runs") if isinstance(kept, dict) else None
+    return (
+        isinstance(runs, list)
+        and len(runs) == floors
+        and all(
+            isinstance(r, dict)
+            and isinstance(r.get("footsteps"), int)
+            and not isinstance(r["footsteps"], bool)
+            for r in runs
+        )
+        and kept.get("floors") == floors
+        and kept.get("eval_seed") == seed
+    )
 
 
 def kept_outcomes(out: Path, run_id: str, floors: int) -> dict[str, Any] | None:
@@ -97,9 +118,7 @@ def kept_outcomes(out: Path, run_id: str, floors: int) -> dict[str, Any] | None:
         seed = int(task.params["eval_seed"])
         kept = read_json(floors_path(out, run_id, floors, seed))
         ok = (
-            isinstance(kept, dict)
-            and kept.get("floors") == floors
-            and kept.get("eval_seed") == seed
+            _well_formed(kept, floors, seed)
             and kept.get("policy_sha256", "") == policy_digest(folder, task.kind)
             and repeats_evaluation(kept, old)
         )

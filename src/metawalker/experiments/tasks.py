@@ -90,19 +90,21 @@ class Task:
         )
 
 
-def evaluation_floors(height_m: float, n_floors: int, seed: int) -> list[np.ndarray]:
-    """The fixed random floors a robustness evaluation uses (tile heights, m)."""
+def evaluation_floors(height_m: float, n_floors: int, seed: int, start: int = 0) -> list[np.ndarray]:
+    """The fixed random floors a robustness evaluation uses (tile heights, m): floors ``start`` to
+    ``n_floors - 1`` of ``seed`` (each drawn from its own index, so any range is a part of the whole)."""
     terrain = TileTerrain(height_m)
-    return [terrain.draw_heights(np.random.default_rng([seed, k])) for k in range(n_floors)]
+    return [terrain.draw_heights(np.random.default_rng([seed, k])) for k in range(start, n_floors)]
 
 
 def evaluate_on_floors(
-    controller: Controller, config: RunConfig, height_m: float, n_floors: int, seed: int
+    controller: Controller, config: RunConfig, height_m: float, n_floors: int, seed: int, start: int = 0
 ) -> dict[str, Any]:
-    """Run ``controller`` greedily on each evaluation floor; count 16-footstep successes."""
+    """Run ``controller`` greedily on evaluation floors ``start`` to ``n_floors - 1``; count
+    16-footstep successes (``floors``: how many floors that is)."""
     episode = make_episode(config, TileTerrain(height_m).spec(), scheme=False)
     results = []
-    for heights in evaluation_floors(height_m, n_floors, seed):
+    for heights in evaluation_floors(height_m, n_floors, seed, start):
         episode.walker.set_tile_heights(heights)
         s = run_episode(episode, controller)
         results.append(
@@ -113,14 +115,21 @@ def evaluate_on_floors(
                 "cost_of_transport": s.cost_of_transport,
             }
         )
-    successes = sum(r["footsteps"] >= config.max_footsteps for r in results)
+    return floors_result(height_m, seed, results, config.max_footsteps)
+
+
+def floors_result(
+    height_m: float, seed: int, runs: list[dict[str, Any]], max_footsteps: int
+) -> dict[str, Any]:
+    """An evaluation's record from its runs, one per floor in order (``evaluation.json``'s form)."""
+    successes = sum(r["footsteps"] >= max_footsteps for r in runs)
     return {
         "height_cm": height_m * 100.0,
-        "floors": n_floors,
+        "floors": len(runs),
         "eval_seed": seed,
         "successes": successes,
-        "success_rate": successes / n_floors,
-        "runs": results,
+        "success_rate": successes / len(runs) if runs else 0.0,
+        "runs": runs,
     }
 
 

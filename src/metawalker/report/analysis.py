@@ -149,11 +149,11 @@ def manifest_experiments(
     try:
         listed = read_json(path)["experiments"]
         experiments = [e for e in listed if kind is None or e["kind"] == kind]
+        have = [e["name"] for e in experiments]
     except (ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"{path}: not a sweep's manifest ({exc}); sweep into the folder again") from None
     if not experiments:
         raise ValueError(f"{path}: no {what}")
-    have = [e["name"] for e in experiments]
     for name in names:
         if name not in have:
             raise ValueError(f"no {what} {name!r} in {path}: {sorted(have)}")
@@ -418,7 +418,7 @@ def versus_pd(row: dict[str, Any]) -> str:
 
 def _on_verdict_floors(runs: list[Run], retests: dict[str, dict[str, Any]]) -> dict[str, Any] | None:
     """One height's learned walkers and PD on their verdict floors (``retests``: outcomes per run id),
-    or ``None`` unless every run of the height has them, on the same floors.
+    or ``None`` unless every run of the height has them, on the same floors, and some are learned.
 
     Learned: the mean success with a bootstrap that resamples seeds and floors independently;
     PD: Wilson over its floors; learned - PD: the same bootstrap, paired on the floors."""

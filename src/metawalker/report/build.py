@@ -407,7 +407,7 @@ def _robustness(rep: _Report, runs: list[analysis.Run], exp: dict[str, Any]) -> 
         if on_more:
             v = r["verdict_floors"]
             row += (
-                ["not tested yet"] * 3
+                ["not tested (see the warnings of metawalker report)"] * 3
                 if v is None
                 else [
                     f"{_f(v['learned_mean'], '.3f')} {_ci(v['learned_mean_ci'], '.3f')}",
@@ -434,15 +434,21 @@ def _robustness(rep: _Report, runs: list[analysis.Run], exp: dict[str, Any]) -> 
     judged = (
         f"Learned against PD: judged on the {floors} verdict floors where they were tested (the "
         f"experiment's own {eval_floors} come first and repeat the runs' outcomes; the learned mean's "
-        "interval there resamples seeds and floors, learned - PD is paired on the floors), else on the "
-        f"{eval_floors}: better or worse when the two intervals do not overlap"
+        f"interval there resamples seeds and floors), else on the {eval_floors}: better or worse when the "
+        "two intervals do not overlap"
         if on_more
         else "Learned against PD: better or worse when the two intervals do not overlap"
     )
     rep.add(
         "Brackets: 95 % intervals (a bootstrap over the learned seeds; Wilson over the PD's floors). "
         f"{judged}, undecided with fewer than {analysis.MIN_VERDICT_N} learned seeds. "
-        f"Largest height coped with (success rate >= {rob['threshold']:.0%}): learned "
+        + (
+            "Learned - PD, paired on the floors, is the sharper test, given beside the verdict: its "
+            "interval can exclude 0 where the two intervals overlap. "
+            if on_more
+            else ""
+        )
+        + f"Largest height coped with (success rate >= {rob['threshold']:.0%}): learned "
         f"{_f(rob['learned_copes_cm'], 'g')} cm, PD {_f(rob['pd_copes_cm'], 'g')} cm. The paper: learning "
         f"copes up to {paper.ROBUSTNESS_CM:g} cm, slightly better than the real robot with its PD controller."
     )
