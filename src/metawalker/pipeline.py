@@ -21,7 +21,7 @@ from typing import Any
 from metawalker.experiments.backends import Backend, die_with_parent
 from metawalker.experiments.compare import compare_manifest, compare_tasks
 from metawalker.experiments.config import REPORT_SECTIONS
-from metawalker.experiments.floors import kept_outcomes, retest_and_keep
+from metawalker.experiments.floors import kept_outcomes, retest_and_keep, verdict_floors_of
 from metawalker.experiments.plan import PAPER_EXPERIMENTS, packaged_configs, plan, write_manifest
 from metawalker.experiments.sweep import SweepOutcome, run_sweep
 from metawalker.experiments.transfer import (
@@ -173,8 +173,8 @@ def pending_retests(out: Path) -> list[tuple[str, int]]:
     corrupt = check_runs(ResultsStore(out))
     jobs: dict[tuple[str, int], None] = {}
     for exp in manifest["experiments"]:
-        floors = int((exp.get("experiment") or {}).get("verdict_floors", 0) or 0)
-        if exp.get("kind") != "robustness" or floors <= 0:
+        floors = verdict_floors_of(exp)
+        if floors <= 0:
             continue
         for run in analysis.load_runs(out, [r for r in exp["run_ids"] if r not in corrupt]):
             if run.evaluation is not None and kept_outcomes(out, run.run_id, floors) is None:

@@ -31,6 +31,14 @@ class FloorsMismatchError(RuntimeError):
     """A controller's first floors do not repeat the outcomes its run recorded."""
 
 
+def verdict_floors_of(experiment: dict[str, Any]) -> int:
+    """A manifest entry's ``verdict_floors`` (0 when it is not a robustness experiment or an older
+    manifest has no such key)."""
+    if experiment.get("kind") != "robustness":
+        return 0
+    return int((experiment.get("experiment") or {}).get("verdict_floors", 0) or 0)
+
+
 def floors_path(out: Path, run_id: str, floors: int, eval_seed: int) -> Path:
     """Where a results folder keeps run ``run_id``'s outcomes on ``floors`` floors of ``eval_seed``."""
     return Path(out) / f"floors{floors}-seed{eval_seed}" / f"{run_id}.json"
@@ -146,4 +154,5 @@ __all__ = [
     "repeats_evaluation",
     "retest",
     "retest_and_keep",
+    "verdict_floors_of",
 ]

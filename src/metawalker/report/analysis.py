@@ -425,16 +425,11 @@ def _on_verdict_floors(runs: list[Run], retests: dict[str, dict[str, Any]]) -> d
     kept = [retests.get(r.run_id) for r in runs]
     if not runs or any(k is None for k in kept) or len({(k["floors"], k["eval_seed"]) for k in kept}) != 1:
         return None
-    learned = [
-        floor_outcomes(k, int(r.config["max_footsteps"]))
-        for r, k in zip(runs, kept, strict=True)
-        if r.kind != "pd_eval"
+    hits = [
+        (r.kind, floor_outcomes(k, int(r.config["max_footsteps"]))) for r, k in zip(runs, kept, strict=True)
     ]
-    pd = [
-        floor_outcomes(k, int(r.config["max_footsteps"]))
-        for r, k in zip(runs, kept, strict=True)
-        if r.kind == "pd_eval"
-    ]
+    learned = [h for kind, h in hits if kind != "pd_eval"]
+    pd = [h for kind, h in hits if kind == "pd_eval"]
     if not learned:
         return None
     mat = np.array(learned)
@@ -499,12 +494,8 @@ def robustness(runs: list[Run], retests: dict[str, dict[str, Any]] | None = None
         rows.append(row)
 
     def largest(key: str) -> float | None:
-        ok = [
-            row["height_cm"]
-            for row in rows
-            if (row["verdict_floors"] or row)[key] is not None
-            and (row["verdict_floors"] or row)[key] >= COPES_RATE
-        ]
+        judged = [(row["height_cm"], (row["verdict_floors"] or row)[key]) for row in rows]
+        ok = [h for h, value in judged if value is not None and value >= COPES_RATE]
         return max(ok) if ok else None
 
     return {

@@ -22,7 +22,7 @@ import numpy as np
 
 from metawalker import __version__
 from metawalker.experiments.config import REPORT_SECTIONS
-from metawalker.experiments.floors import kept_outcomes
+from metawalker.experiments.floors import kept_outcomes, verdict_floors_of
 from metawalker.experiments.transfer import cached_candidate, candidate_settings
 from metawalker.io.files import read_json, write_json_atomic, write_text_atomic
 from metawalker.io.store import FolderBusyError, ResultsStore, folder_lock
@@ -378,7 +378,7 @@ def _download_candidates(rep: _Report, runs: list[analysis.Run], exp: dict[str, 
 
 
 def _robustness(rep: _Report, runs: list[analysis.Run], exp: dict[str, Any]) -> None:
-    floors = int((exp.get("experiment") or {}).get("verdict_floors", 0) or 0)
+    floors = verdict_floors_of(exp)
     retests = {}
     if floors:
         for r in runs:
