@@ -72,6 +72,22 @@ def test_the_paper_configs_load(name: str, mode: str) -> None:
     assert len({t.run_id for t in tasks}) == len(tasks)
 
 
+def test_experiments_that_differ_only_in_the_learner_share_their_pd_run() -> None:
+    """Meta's PD on the evaluation floors runs under the episode settings only: a learner or
+    reward setting of the experiment does not make it a new run, an episode setting does."""
+    docs = Path(__file__).parents[1] / "docs" / "data"
+
+    def pd_ids(name: str) -> set[str]:
+        tasks, _ = plan([docs / name], "full")
+        return {t.run_id for t in tasks if t.kind == "pd_eval"}
+
+    baseline = pd_ids("robustness_1cm.toml")
+    assert pd_ids("ablations/tiles1cm_reward50.toml") == baseline  # walk_footstep_reward
+    assert pd_ids("ablations/tiles1cm_action_tiles10.toml") == baseline  # the tile coder
+    assert pd_ids("ablations/tiles1cm_knee_release40ms.toml").isdisjoint(baseline)  # the robot's logic
+    assert pd_ids("ablations/tiles1cm_control20hz.toml").isdisjoint(baseline)  # the episode's step
+
+
 def test_fig5_and_table2_share_their_runs() -> None:
     tasks, manifest = plan(paper_paths(), "full")
     by_name = {e["name"]: e["run_ids"] for e in manifest["experiments"]}

@@ -14,7 +14,8 @@ from metawalker import __version__
 from metawalker.experiments.config import ExperimentFile, load_experiment
 from metawalker.experiments.tasks import Task
 from metawalker.io.files import write_json_atomic
-from metawalker.runs import TerrainChange
+from metawalker.runs import RunConfig, TerrainChange
+from metawalker.task.spec import EpisodeSpec, setting_docs
 
 PAPER_EXPERIMENTS = ("fig5", "table2", "robustness", "ramp", "convergence")
 """The experiment files ``metawalker reproduce`` runs, in report order."""
@@ -27,6 +28,15 @@ def packaged_configs() -> Path:
 
 def _fmt(x: float) -> str:
     return f"{x:g}"
+
+
+def pd_config(base: RunConfig, terrain: str) -> RunConfig:
+    """The settings a ``pd_eval`` task runs Meta's PD under: the episode settings of ``base``
+    (control rate, physics step, footstep and time limits, torque limit, knee release) on
+    ``terrain``, and nothing of the learner's, so that experiments which differ only in
+    what or how the learner learns share one PD run."""
+    episode = {name: getattr(base, name) for name in setting_docs(EpisodeSpec)}
+    return RunConfig(**episode, problem="walk", seed=0, minutes=1.0, terrain=terrain)
 
 
 def tasks_for(loaded: ExperimentFile) -> list[Task]:
@@ -46,7 +56,7 @@ def tasks_for(loaded: ExperimentFile) -> list[Task]:
                 for s in e.seed_list:
                     cfg = replace(base, problem=p, seed=s, minutes=e.minutes, terrain=f"tiles:{_fmt(h)}:{s}")
                     tasks.append(Task("learn_eval", cfg, ev, label=f"tiles{_fmt(h)}-{p}-s{s}"))
-            pd_cfg = replace(base, problem="walk", seed=0, minutes=1.0, terrain=f"tiles:{_fmt(h)}")
+            pd_cfg = pd_config(base, f"tiles:{_fmt(h)}")
             tasks.append(Task("pd_eval", pd_cfg, ev, label=f"pd-tiles{_fmt(h)}"))
     elif e.kind == "ramp":
         for slope in e.slopes_deg:
