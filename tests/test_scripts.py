@@ -162,3 +162,41 @@ def test_learning_speed_medians_count_a_seed_that_never_walked_as_its_run(tmp_pa
     assert bad.returncode == 2 and "no learning experiment 'other'" in bad.stderr
     none = subprocess.run([*cmd[:2], str(tmp_path)], capture_output=True, text=True)
     assert none.returncode == 2 and "no such file" in none.stderr
+
+
+def _run(seed: int, speeds: list[tuple[float, float]]):
+    """A learning run whose walking test runs have these (minute, hip speed) values, 1.0 s each."""
+    from types import SimpleNamespace
+
+    rows = [
+        {
+            "learning_time_min": t,
+            "footsteps": 16,
+            "hip_speed_mps": v,
+            "cost_of_transport": 0.1,
+            "test_time_s": 16.0,
+            "return": 100.0 * v,
+        }
+        for t, v in speeds
+    ]
+    return SimpleNamespace(seed=seed, curve=rows, kind="learn", problem="speed")
+
+
+def test_gait_over_time_sets_a_change_against_the_baseline_paired_over_seeds(capsys) -> None:
+    gait = _script("gait_over_time")
+    windows = [(0.0, 10.0), (20.0, 30.0)]
+    base = [_run(0, [(5, 0.50), (25, 0.45)]), _run(1, [(5, 0.60), (25, 0.54)]), _run(2, [(5, 0.5)])]
+    change = [
+        _run(0, [(5, 0.50), (25, 0.50)]),
+        _run(1, [(5, 0.60), (25, 0.57)]),
+        _run(3, [(5, 0.5), (25, 0.5)]),
+    ]
+    got = gait.changes(base, windows)
+    assert set(got) == {0, 1}  # seed 2 does not walk in the second window
+    assert got[0]["speed"] == pytest.approx(-0.10) and got[1]["speed"] == pytest.approx(-0.10)
+    assert got[0]["step_m"] == pytest.approx(-0.10) and got[0]["cot"] == pytest.approx(0.0)
+    gait._against_baseline(gait.changes(change, windows), got)
+    text = capsys.readouterr().out
+    # seeds 0 and 1 only: +10 and +5 percentage points less drift, the interval spanning both
+    assert "paired over 2 seeds" in text
+    assert "speed [m/s]: +7.5 [+5.0, +10.0] (n = 2)" in text
