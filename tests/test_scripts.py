@@ -165,7 +165,7 @@ def test_learning_speed_medians_count_a_seed_that_never_walked_as_its_run(tmp_pa
 
 
 def _run(seed: int, speeds: list[tuple[float, float]]):
-    """A learning run whose walking test runs have these (minute, hip speed) values, 1.0 s each."""
+    """A learning run whose 16-footstep test runs have these (minute, hip speed) values, 16 s each."""
     from types import SimpleNamespace
 
     rows = [
