@@ -6,19 +6,32 @@ import dataclasses
 import inspect
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from metawalker.cli import LEARN_SETTINGS, build_parser, main
+from metawalker.cli import GAIT, LEARN_SETTINGS, build_parser, main
 from metawalker.configtools import FieldError
 from metawalker.control.pd import PDController
 from metawalker.envs.meta import MetaEnv
 from metawalker.io.policyfile import load_policy
-from metawalker.robot.logic import GaitLogic
+from metawalker.robot.logic import (
+    KS_LOGIC_SIZE,
+    LC_SHANK_M,
+    LC_SIZE,
+    LC_THIGH_M,
+    OUT_FOOTSTEPS,
+    OUT_LOGIC_SIZE,
+    GaitLogic,
+    logic_config,
+    logic_tick,
+    reset_logic,
+    step_length,
+)
 from metawalker.runs import RunConfig, make_episode, make_walker
 from metawalker.runtime import OnboardController
 from metawalker.runtime.cexport import export_c
 from metawalker.task.episode import Episode, run_episode
-from metawalker.task.spec import EpisodeSpec, TaskSpec, setting_docs
+from metawalker.task.spec import GAIT_SETTINGS, EpisodeSpec, TaskSpec, setting_docs
 from recorded_walks import fresh_policy
 
 SETTINGS = setting_docs(TaskSpec)
@@ -136,3 +149,52 @@ def test_learn_takes_the_knee_release_delay_from_the_command_line(capsys: pytest
     assert "--knee-release-delay-s must be >= 0" in capsys.readouterr().err
     assert main(["learn", "--knee-release-delay-s", "0.9", "--minutes", "0.1"]) == 2
     assert "knee_release_delay_s" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- minimum step length
+def test_the_cli_names_every_robot_logic_setting() -> None:
+    assert tuple(GAIT_SETTINGS) == GAIT
+
+
+def test_the_minimum_step_is_a_run_setting_that_keeps_the_papers_run_ids() -> None:
+    assert "min_step_length_m" not in RunConfig().to_dict()
+    short = RunConfig(min_step_length_m=0.05)
+    assert short.to_dict()["min_step_length_m"] == 0.05
+    assert RunConfig.from_dict(short.to_dict()) == short
+    assert make_walker(short).gait == GaitLogic(min_step_length_m=0.05)
+    assert MetaEnv(min_step_length_m=0.2).walker.gait.min_step_length_m == 0.2
+    for bad in (-0.01, 0.31, float("nan")):
+        with pytest.raises(FieldError, match="min_step_length_m"):
+            RunConfig(min_step_length_m=bad)
+
+
+def _heel_strike_counts(gait: GaitLogic, hip_stance: float, hip_swing: float) -> tuple[bool, float]:
+    """One tick of the robot logic at which the right (swing) foot's switch closes with both
+    knees straight, the left leg standing at ``hip_stance`` and the right at ``hip_swing`` (rad):
+    (whether it counts as a footstep, the step length it measured in m)."""
+    cfg = np.zeros(LC_SIZE)
+    logic_config(cfg, gait, 0.0005)
+    ks, out, latches = np.zeros(KS_LOGIC_SIZE), np.zeros(OUT_LOGIC_SIZE), np.ones(2)
+    reset_logic(ks, stance=0)
+    angles = (hip_stance, hip_swing, 0.0, 0.0)
+    logic_tick(ks, cfg, out, latches, 0, 1, 0.0, False, 1.0, 1.0, *angles, 0.0, 0.0, 0.0, *angles)
+    step = step_length(0.0, *angles, 1, cfg[LC_THIGH_M], cfg[LC_SHANK_M])
+    return out[OUT_FOOTSTEPS] == 1.0, step
+
+
+def test_the_minimum_step_decides_which_heel_strikes_count() -> None:
+    counted, step = _heel_strike_counts(GaitLogic(), 0.1, -0.08)
+    assert 0.1 < step < 0.15 and counted
+    assert not _heel_strike_counts(GaitLogic(min_step_length_m=0.15), 0.1, -0.08)[0]
+    counted, step = _heel_strike_counts(GaitLogic(min_step_length_m=0.05), 0.05, -0.04)
+    assert 0.05 < step < 0.06 and counted
+    assert not _heel_strike_counts(GaitLogic(), 0.05, -0.04)[0]
+
+
+def test_a_policy_runs_on_board_and_in_c_with_the_minimum_step_it_learned_with(tmp_path: Path) -> None:
+    policy = load_policy(fresh_policy(tmp_path / "short.npz", min_step_length_m=0.05))
+    assert policy.walker_settings()["min_step_length_m"] == 0.05
+    assert OnboardController(policy).gait.min_step_length_m == 0.05
+    header = export_c(policy, tmp_path / "c").files
+    text = next(f for f in header if f.name == "metawalker_policy.h").read_text()
+    assert f"MW_MIN_STEP_LENGTH_M {(0.05).hex()}" in " ".join(text.split())

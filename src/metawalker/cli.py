@@ -164,7 +164,10 @@ def _spec_values(args: argparse.Namespace, names: Sequence[str]) -> dict[str, An
     return out
 
 
-SIMULATE_SETTINGS = ("terrain", "control_hz", "physics_dt_s", "max_footsteps", "knee_release_delay_s")
+GAIT = ("knee_release_delay_s", "min_step_length_m")
+"""The robot-logic run settings (``metawalker.task.spec.GAIT_SETTINGS``; the CLI imports the
+task layer lazily, a test checks the two agree)."""
+SIMULATE_SETTINGS = ("terrain", "control_hz", "physics_dt_s", "max_footsteps", *GAIT)
 LEARN_SETTINGS = (
     "problem",
     "terrain",
@@ -175,7 +178,7 @@ LEARN_SETTINGS = (
     "torque_limit_nm",
     "walk_footstep_reward",
     "work_measure",
-    "knee_release_delay_s",
+    *GAIT,
 )
 
 
@@ -325,8 +328,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------- analyze
-ANALYZE_SETTINGS = ("terrain", "control_hz", "physics_dt_s", "torque_limit_nm", "knee_release_delay_s")
-FOOTFALL_SETTINGS = ("control_hz", "physics_dt_s", "torque_limit_nm", "knee_release_delay_s")
+ANALYZE_SETTINGS = ("terrain", "control_hz", "physics_dt_s", "torque_limit_nm", *GAIT)
+FOOTFALL_SETTINGS = ("control_hz", "physics_dt_s", "torque_limit_nm", *GAIT)
 
 GSN_AGREEMENT = 0.1
 """The gait sensitivity norm is reported as reliable when the values at the default floor

@@ -68,7 +68,7 @@ RANDOMIZE = ("none", *(c for c in CONDITIONS if c != "nominal"))
 """What a learning session may randomise: nothing, one perturbation or the mix."""
 
 
-OMITTED_AT_DEFAULT = {"randomize": "none", "knee_release_delay_s": 0.0}
+OMITTED_AT_DEFAULT = {"randomize": "none", "knee_release_delay_s": 0.0, "min_step_length_m": 0.1}
 """Settings added after runs were published: written to run files (and so to run ids) only when
 they differ from these defaults."""
 

@@ -166,6 +166,7 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``walk_footstep_reward`` | 10.0 | reward per footstep of the walk problem |
     | ``work_measure`` | ``"positive"`` | what the per-joule reward charges: motor, positive, decision |
     | ``knee_release_delay_s`` | 0.0 | robot logic: heel strike to the swing knee's release (s) |
+    | ``min_step_length_m`` | 0.1 | robot logic: shortest step a heel strike needs (m) |
     | ``observation`` | ``"full"`` | ``"full"`` (19 numbers) or ``"symmetric"`` (the paper's 6) |
     | ``reset_noise_scale`` | 0.0 | noise on the initial condition (rad, rad/s) |
     | ``n_discrete`` | ``None`` | ``Discrete(n)`` torques instead of the ``Box`` |
@@ -199,6 +200,7 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
         walk_footstep_reward: float = _T.walk_footstep_reward,
         work_measure: str = _T.work_measure,
         knee_release_delay_s: float = _T.knee_release_delay_s,
+        min_step_length_m: float = _T.min_step_length_m,
         observation: str = "full",
         reset_noise_scale: float = 0.0,
         n_discrete: int | None = None,
@@ -216,6 +218,7 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
             walk_footstep_reward=walk_footstep_reward,
             work_measure=work_measure,
             knee_release_delay_s=knee_release_delay_s,
+            min_step_length_m=min_step_length_m,
         )
         if observation not in ("full", "symmetric"):
             raise ValueError(f"observation must be 'full' or 'symmetric', got {observation!r}")

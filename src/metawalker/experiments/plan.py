@@ -32,7 +32,7 @@ def _fmt(x: float) -> str:
 
 def pd_config(base: RunConfig, terrain: str) -> RunConfig:
     """The settings a ``pd_eval`` task runs Meta's PD under: the episode settings of ``base``
-    (control rate, physics step, footstep and time limits, torque limit, knee release) on
+    (control rate, physics step, footstep and time limits, torque limit, robot logic) on
     ``terrain``, and nothing of the learner's, so that experiments which differ only in
     what or how the learner learns share one PD run."""
     episode = {name: getattr(base, name) for name in setting_docs(EpisodeSpec)}

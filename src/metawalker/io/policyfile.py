@@ -69,7 +69,7 @@ from metawalker.configtools import ConfigError, from_dict
 from metawalker.io.files import atomic_path
 from metawalker.learning.qlambda import GreedyPolicy, LearnerParams, QLambdaAgent, WeightInit
 from metawalker.learning.tilecoding import STATE_NAMES, TileCoder, TileCodingConfig, action_tile_coords
-from metawalker.task.spec import MAX_KNEE_RELEASE_DELAY_S, TaskSpec, require_range, setting_docs
+from metawalker.task.spec import GAIT_SETTINGS, TaskSpec, require_range, setting_docs
 
 FORMAT = "metawalker-policy"
 FORMAT_VERSION = 2
@@ -140,9 +140,9 @@ class Policy:
         return config if "work_measure" in config else {**config, "work_measure": "motor"}
 
     def walker_settings(self) -> dict[str, Any]:
-        """Control rate, physics step and (when set) knee-release delay the policy was learned at."""
-        delay = {k: self.config[k] for k in ("knee_release_delay_s",) if k in self.config}
-        return {"control_hz": self.config["control_hz"], "physics_dt_s": self.config["physics_dt_s"]} | delay
+        """Control rate, physics step and (when set) robot-logic settings the policy was learned at."""
+        gait = {k: self.config[k] for k in GAIT_SETTINGS if k in self.config}
+        return {"control_hz": self.config["control_hz"], "physics_dt_s": self.config["physics_dt_s"]} | gait
 
     def task_spec(self) -> TaskSpec:
         """The task settings the policy was learned with (its problem, rates, limits, robot logic)."""
@@ -425,8 +425,9 @@ def check_arrays(meta: dict[str, Any], data: dict[str, np.ndarray]) -> None:
     limit = config.get("torque_limit_nm", 8.0)
     if not (isinstance(limit, int | float) and 0 < limit <= 100):
         raise ValueError(f"config.torque_limit_nm must be in (0, 100] N m, got {limit!r}")
-    delay = config.get("knee_release_delay_s", 0.0)
-    require_range("config.knee_release_delay_s", delay, 0.0, MAX_KNEE_RELEASE_DELAY_S, "s")
+    for name, (high, unit) in GAIT_SETTINGS.items():
+        if name in config:
+            require_range(f"config.{name}", config[name], 0.0, high, unit)
     actions = data["actions"]
     if actions.shape != (learner.n_actions,):
         raise ValueError(f"{actions.size} actions, config.learner.n_actions is {learner.n_actions}")

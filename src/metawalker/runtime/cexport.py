@@ -228,7 +228,7 @@ def export_c(
     :param out_dir: the folder.
     :param weights: the weights' precision: ``float16``, ``float32`` or ``float64``.
     :param gait: the robot logic's thresholds (default: the simulator's, with the policy's
-        ``knee_release_delay_s``).
+        ``knee_release_delay_s`` and ``min_step_length_m``).
     :param robot: the robot, for its leg lengths.
     """
     _weight_type(weights)

@@ -109,7 +109,7 @@ class OnboardController:
         simulator; default: when learning. Without them only a fall, or the
         ``end`` given to :meth:`on_control_tick`, ends an episode.
     :param gait: the logic's thresholds (default: the simulator's, with the policy's
-        ``knee_release_delay_s``).
+        ``knee_release_delay_s`` and ``min_step_length_m``).
     :param robot: the robot, for its leg lengths (Table I).
     """
 

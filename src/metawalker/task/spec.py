@@ -99,6 +99,14 @@ MAX_TORQUE_NM = 100.0
 """The largest hip torque limit (N m): over ten times Meta's motor (8 N m); more throws the robot."""
 MAX_KNEE_RELEASE_DELAY_S = 0.5
 """The longest knee-release delay (s): about a whole step; later, the swing leg never unlatches in time."""
+MAX_MIN_STEP_LENGTH_M = 0.3
+"""The longest minimum step for a heel strike (m): below every walking gait's steps (0.35-0.45 m)."""
+GAIT_SETTINGS = {
+    "knee_release_delay_s": (MAX_KNEE_RELEASE_DELAY_S, "s"),
+    "min_step_length_m": (MAX_MIN_STEP_LENGTH_M, "m"),
+}
+"""The robot-logic settings that are run settings: ``{name: (largest value, unit)}``, each in
+[0, largest]; the rest of :class:`~metawalker.robot.logic.GaitLogic` keeps its defaults."""
 MAX_REWARD = 1e6
 """The largest reward per footstep of the walk problem, in magnitude."""
 
@@ -150,6 +158,11 @@ class EpisodeSpec:
         "s",
         "robot logic: delay from heel strike to releasing the new swing leg's knee latch",
     )
+    min_step_length_m: float = setting(
+        GaitLogic.min_step_length_m,
+        "m",
+        "robot logic (footstep rule): a heel strike needs the landing foot this far ahead of the stance foot",
+    )
 
     def __post_init__(self) -> None:
         require_range("physics_dt_s", self.physics_dt_s, 1e-5, 0.01, "s")
@@ -172,11 +185,12 @@ class EpisodeSpec:
             )
         require_range("episode_timeout_s", self.episode_timeout_s, 0.0, MAX_EPISODE_S, "s", low_open=True)
         require_range("torque_limit_nm", self.torque_limit_nm, 0.0, MAX_TORQUE_NM, "N m", low_open=True)
-        require_range("knee_release_delay_s", self.knee_release_delay_s, 0.0, MAX_KNEE_RELEASE_DELAY_S, "s")
+        for name, (high, unit) in GAIT_SETTINGS.items():
+            require_range(name, getattr(self, name), 0.0, high, unit)
 
     def gait(self) -> GaitLogic:
         """The robot's low-level logic under these settings (the simulator's defaults otherwise)."""
-        return GaitLogic(knee_release_delay_s=float(self.knee_release_delay_s))
+        return GaitLogic(**{name: float(getattr(self, name)) for name in GAIT_SETTINGS})
 
     @property
     def control_dt_s(self) -> float:
