@@ -25,6 +25,11 @@ def test_simulate_json_parses_and_has_the_keys(capsys: pytest.CaptureFixture[str
     assert set(out) >= SIMULATE_KEYS
     assert out["ended_by"] == "timeout"
     assert out["footsteps"] >= 3
+    spread = out["step_length_spread_m"]  # Meta's PD: steady 0.38 m steps after the first
+    assert 0.3 < spread["min"] <= spread["p5"] <= spread["median"] <= spread["max"] < 0.45
+    assert spread["min"] <= out["step_length_m"] <= spread["max"]
+    assert main(["simulate", "--controller", "zero", "--duration", "0.04", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["step_length_spread_m"] is None  # no footstep yet
 
 
 def test_footfall_reports_the_swing_contacts_of_the_falls(capsys: pytest.CaptureFixture[str]) -> None:

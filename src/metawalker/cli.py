@@ -232,6 +232,21 @@ def _check_rates(policy: dict[str, Any], given: dict[str, Any], force: bool, com
             print(f"warning: {msg}", file=sys.stderr)
 
 
+def _spread(values: Sequence[float]) -> dict[str, float] | None:
+    """``{"min", "p5", "median", "max"}`` of ``values`` (NumPy's percentiles), ``None`` when empty."""
+    import numpy as np
+
+    if not values:
+        return None
+    x = np.asarray(values, dtype=float)
+    return {
+        "min": float(x.min()),
+        "p5": float(np.percentile(x, 5)),
+        "median": float(np.median(x)),
+        "max": float(x.max()),
+    }
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -291,6 +306,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "positive_work_j": summary.positive_work_j,
         "positive_work_cost_of_transport": summary.positive_work_cost_of_transport,
         "step_length_m": summary.mean_step_length_m,
+        "step_length_spread_m": _spread(summary.step_lengths_m),
         "step_frequency_hz": summary.footsteps / summary.time_s if summary.time_s else 0.0,
         "ended_by": summary.ended_by,
     }
@@ -302,12 +318,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     def human(r: dict[str, Any]) -> str:
         cot = "n/a" if r["cost_of_transport"] is None else f"{r['cost_of_transport']:.3f}"
         lines = [
-            f"controller {r['controller']} on {r['terrain']} at {r['control_hz']:g} Hz",
+            f"controller {r['controller']} on {r['terrain']} at "
+            + (f"{r['pd_rate_hz']:g} Hz (the PD's rate)" if r["pd_rate_hz"] else f"{r['control_hz']:g} Hz"),
             f"  footsteps          {r['footsteps']}",
             f"  distance           {r['distance_m']:.2f} m in {r['time_s']:.2f} s",
             f"  average hip speed  {r['hip_speed_mps']:.3f} m/s",
             f"  steps              {r['step_frequency_hz']:.2f} Hz"
-            + (f", {r['step_length_m']:.3f} m long" if r["step_length_m"] else ""),
+            + (
+                f", {r['step_length_m']:.3f} m long (min {r['step_length_spread_m']['min']:.3f}, "
+                f"max {r['step_length_spread_m']['max']:.3f})"
+                if r["step_length_m"]
+                else ""
+            ),
             f"  cost of transport  {cot}  (motor work {r['motor_work_j']:.1f} J; positive work only: "
             f"{_fmt(r['positive_work_cost_of_transport'])})",
             f"  ended by           {r['ended_by']}",
