@@ -163,7 +163,7 @@ def test_the_minimum_step_is_a_run_setting_that_keeps_the_papers_run_ids() -> No
     assert RunConfig.from_dict(short.to_dict()) == short
     assert make_walker(short).gait == GaitLogic(min_step_length_m=0.05)
     assert MetaEnv(min_step_length_m=0.2).walker.gait.min_step_length_m == 0.2
-    for bad in (-0.01, 0.31, float("nan")):
+    for bad in (-0.01, 0.51, float("nan")):
         with pytest.raises(FieldError, match="min_step_length_m"):
             RunConfig(min_step_length_m=bad)
 

@@ -99,8 +99,9 @@ MAX_TORQUE_NM = 100.0
 """The largest hip torque limit (N m): over ten times Meta's motor (8 N m); more throws the robot."""
 MAX_KNEE_RELEASE_DELAY_S = 0.5
 """The longest knee-release delay (s): about a whole step; later, the swing leg never unlatches in time."""
-MAX_MIN_STEP_LENGTH_M = 0.3
-"""The longest minimum step for a heel strike (m): below every walking gait's steps (0.35-0.45 m)."""
+MAX_MIN_STEP_LENGTH_M = 0.5
+"""The longest minimum step for a heel strike (m): past Meta's walking steps (its PD's are 0.38 m),
+short of what its 0.6 m legs reach within the 1.2 rad hip-angle rule (0.68 m)."""
 GAIT_SETTINGS = {
     "knee_release_delay_s": (MAX_KNEE_RELEASE_DELAY_S, "s"),
     "min_step_length_m": (MAX_MIN_STEP_LENGTH_M, "m"),
