@@ -274,14 +274,17 @@ def test_a_file_from_before_work_measure_reads_as_learned_charging_all_motor_wor
     assert RunConfig().work_measure == "positive"
 
 
-def test_a_knee_release_delay_out_of_range_is_refused_at_load(tmp_path: Path) -> None:
+@pytest.mark.parametrize(("name", "value"), [("knee_release_delay_s", 2.0), ("min_step_length_m", -0.1)])
+def test_a_robot_logic_setting_out_of_range_is_refused_at_load(
+    tmp_path: Path, name: str, value: float
+) -> None:
     run = RunConfig()
     agent = QLambdaAgent(make_coder(run), run.learner, run.seed)
     path = save_policy(
-        tmp_path / "late.npz",
+        tmp_path / "odd.npz",
         agent,
-        run.to_dict() | {"knee_release_delay_s": 2.0},
+        run.to_dict() | {name: value},
         learning_time_s=0.0,
         learning_runs=0,
     )
-    _refused(path, "knee_release_delay_s: must be in")
+    _refused(path, f"{name}: must be in")
