@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from metawalker.report.analysis import Run, convergence, drift_summary
-from metawalker.report.stats import bootstrap_interval, wilson_interval
+from metawalker.report.stats import bootstrap_interval, spread, wilson_interval
 
 
 def test_wilson_matches_the_textbook_values() -> None:
@@ -232,3 +232,9 @@ def test_two_way_bootstrap_known_cases() -> None:
         two_way_bootstrap_interval(np.ones((2, 3)), np.ones(4))
     with pytest.raises(ValueError, match="walkers x floors"):
         two_way_bootstrap_interval(np.ones(3))
+
+
+def test_spread_of_a_known_sample_and_of_none() -> None:
+    out = spread([4.0, 1.0, 3.0, float("nan"), 2.0, 5.0])
+    assert out == {"n": 5, "min": 1.0, "p5": pytest.approx(1.2), "median": 3.0, "max": 5.0}
+    assert spread([]) == {"n": 0, "min": None, "p5": None, "median": None, "max": None}

@@ -232,24 +232,10 @@ def _check_rates(policy: dict[str, Any], given: dict[str, Any], force: bool, com
             print(f"warning: {msg}", file=sys.stderr)
 
 
-def _spread(values: Sequence[float]) -> dict[str, float] | None:
-    """``{"min", "p5", "median", "max"}`` of ``values`` (NumPy's percentiles), ``None`` when empty."""
-    import numpy as np
-
-    if not values:
-        return None
-    x = np.asarray(values, dtype=float)
-    return {
-        "min": float(x.min()),
-        "p5": float(np.percentile(x, 5)),
-        "median": float(np.median(x)),
-        "max": float(x.max()),
-    }
-
-
 def cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from metawalker.report.stats import spread
     from metawalker.runs import make_episode
     from metawalker.sim.stickfigure import GifWriter, StickFigureRenderer, snapshot
     from metawalker.task.episode import Episode, run_episode
@@ -306,7 +292,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "positive_work_j": summary.positive_work_j,
         "positive_work_cost_of_transport": summary.positive_work_cost_of_transport,
         "step_length_m": summary.mean_step_length_m,
-        "step_length_spread_m": _spread(summary.step_lengths_m),
+        "step_length_spread_m": spread(summary.step_lengths_m) if summary.step_lengths_m else None,
         "step_frequency_hz": summary.footsteps / summary.time_s if summary.time_s else 0.0,
         "ended_by": summary.ended_by,
     }

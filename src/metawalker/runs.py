@@ -37,12 +37,13 @@ from metawalker.io.files import write_json_atomic, write_text_atomic
 from metawalker.io.policyfile import save_policy
 from metawalker.learning.qlambda import LearnerParams, LearningController, QLambdaAgent, WeightInit
 from metawalker.learning.tilecoding import TileCoder, TileCodingConfig
+from metawalker.robot.logic import GaitLogic
 from metawalker.robot.mjcf import SimOptions
 from metawalker.robot.terrain import TileTerrain, parse_terrain
 from metawalker.sim.walker import Walker
 from metawalker.task.episode import Episode, EpisodeSummary, run_episode
 from metawalker.task.perturbations import CONDITIONS, PerturbedEpisodes, condition
-from metawalker.task.spec import TaskSpec, require_range, require_terrain
+from metawalker.task.spec import GAIT_SETTINGS, TaskSpec, require_range, require_terrain
 
 MAX_MINUTES = 100_000.0
 """The longest learning session (simulated minutes, about 69 days): hours of wall time already."""
@@ -68,7 +69,7 @@ RANDOMIZE = ("none", *(c for c in CONDITIONS if c != "nominal"))
 """What a learning session may randomise: nothing, one perturbation or the mix."""
 
 
-OMITTED_AT_DEFAULT = {"randomize": "none", "knee_release_delay_s": 0.0, "min_step_length_m": 0.1}
+OMITTED_AT_DEFAULT = {"randomize": "none", **{name: getattr(GaitLogic, name) for name in GAIT_SETTINGS}}
 """Settings added after runs were published: written to run files (and so to run ids) only when
 they differ from these defaults."""
 

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from metawalker.experiments.tasks import evaluation_floors
+from metawalker.report.stats import spread
 from metawalker.robot.mjcf import FOOT_GEOMS
 from metawalker.robot.terrain import TileTerrain
 from metawalker.runs import make_episode
@@ -260,18 +261,6 @@ def swing_contact_location(
     return where
 
 
-def _quantiles(x: np.ndarray) -> dict[str, float | None]:
-    x = x[np.isfinite(x)]
-    if x.size == 0:
-        return {"n": 0, "min": None, "p5": None, "median": None}
-    return {
-        "n": int(x.size),
-        "min": float(x.min()),
-        "p5": float(np.percentile(x, 5)),
-        "median": float(np.median(x)),
-    }
-
-
 def footfall_on_floors(
     controller: Controller, config: TaskSpec, height_m: float, n_floors: int, seed: int
 ) -> dict[str, Any]:
@@ -315,8 +304,8 @@ def footfall_on_floors(
         "height_cm": height_m * 100,
         "walks": len(floors),
         "successes": successes,
-        "mid_swing_clearance_m": _quantiles(np.concatenate(mids)),
-        "min_swing_clearance_m": _quantiles(np.concatenate(lows)),
+        "mid_swing_clearance_m": spread(np.concatenate(mids)),
+        "min_swing_clearance_m": spread(np.concatenate(lows)),
         "failure_modes": modes,
         "swing_contacts": _contact_summary(stubs),
     }

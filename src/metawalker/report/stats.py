@@ -99,6 +99,22 @@ def two_way_bootstrap_interval(
     return Interval(float(x.mean() - other.mean()), float(low), float(high), walkers)
 
 
+def spread(values: Sequence[float] | np.ndarray) -> dict[str, float | int | None]:
+    """``{"n", "min", "p5", "median", "max"}`` of the finite ``values`` (in their unit; the 5th
+    percentile by NumPy's linear interpolation); ``n`` 0 and the rest ``None`` when there are none."""
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return {"n": 0, "min": None, "p5": None, "median": None, "max": None}
+    return {
+        "n": int(x.size),
+        "min": float(x.min()),
+        "p5": float(np.percentile(x, 5)),
+        "median": float(np.median(x)),
+        "max": float(x.max()),
+    }
+
+
 def wilson_interval(successes: int, n: int) -> Interval | None:
     """Wilson score 95 % interval of a success rate; ``None`` for ``n == 0``."""
     if n <= 0:
