@@ -19,7 +19,11 @@ experiment and tile height::
   the floors);
 * with ``--baseline``: each experiment's change of mean success against the
   baseline's, paired over the seeds both have and the floors (when both were
-  evaluated on the same floors).
+  evaluated on the same floors);
+* with ``--pd KP,KD,REF`` (repeatable): Meta's PD with those gains (N m/rad, N m s/rad,
+  reference rad) on the same floors, and learned minus it, paired on the floors: e.g.
+  ``--pd 40,2,0.7`` for the gain grid's most tile-robust PD, ``--pd 15,3,0.6`` for its
+  cheapest. Its outcomes are kept beside the others (``pd-KP-KD-REF-H.json``).
 
 Outcomes are kept in ``DIR/floors<N>-seed<S>/<run_id>.json`` with the policy
 file's SHA-256, so a second call tests only what is new or changed
@@ -34,15 +38,20 @@ import json
 import sys
 from collections import defaultdict
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from dataclasses import astuple
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from metawalker.control.pd import PDController, PDGains
 from metawalker.experiments.config import MAX_EVAL_FLOORS
 from metawalker.experiments.floors import FloorsMismatchError, floor_outcomes, kept_outcomes, retest_and_keep
+from metawalker.experiments.tasks import evaluate_on_floors
+from metawalker.io.files import read_json, write_json_atomic
 from metawalker.report.analysis import Run, load_runs, manifest_experiments
 from metawalker.report.stats import Interval, two_way_bootstrap_interval, wilson_interval
+from metawalker.runs import RunConfig
 
 FEW_SEEDS = 5
 """Below this many seeds a bootstrap over seeds says little; the script warns."""
@@ -64,8 +73,19 @@ def main() -> None:
     parser.add_argument(
         "--heights", nargs="+", type=float, metavar="CM", help="only these tile heights (cm; default: all)"
     )
+    parser.add_argument(
+        "--pd",
+        action="append",
+        default=[],
+        metavar="KP,KD,REF",
+        help="also Meta's PD with these gains on the same floors (repeatable)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object per experiment and height")
     args = parser.parse_args()
+    try:
+        variants = [PDGains(*(float(x) for x in text.split(","))) for text in args.pd]
+    except (TypeError, ValueError):
+        parser.error(f"--pd takes KP,KD,REF (three numbers), got {args.pd}")
     if not 1 <= args.floors <= MAX_EVAL_FLOORS:
         parser.error(f"--floors must be in [1, {MAX_EVAL_FLOORS}], got {args.floors}")
     if args.workers < 1:
@@ -123,6 +143,11 @@ def main() -> None:
                         pool.shutdown(wait=False, cancel_futures=True)
                         parser.exit(2, f"{parser.prog}: error: {exc}\n")
 
+    pd_configs: dict[float, dict[str, Any]] = {}
+    for run in chosen.values():
+        if run.kind == "pd_eval":
+            pd_configs.setdefault(float(run.task["params"]["height_cm"]), run.config)
+
     # {experiment: {height: (eval seed, learned {seed: outcomes}, PD outcomes or None)}}
     table: dict[str, dict[float, tuple[int, dict[int, np.ndarray], np.ndarray | None]]] = {}
     for name, runs in runs_of.items():
@@ -160,6 +185,14 @@ def main() -> None:
             if pd is not None:
                 row["pd"] = _triple(wilson_interval(int(pd.sum()), pd.size))
                 row["learned_minus_pd"] = _triple(two_way_bootstrap_interval(mat, pd))
+            for gains in variants:
+                config = pd_configs.get(height)
+                if config is None:
+                    parser.error(f"{name}, {height:g} cm: no PD run to take the task settings from")
+                hits = _pd_variant(args.results, gains, config, height, args.floors, eval_seed)
+                key = f"pd_{gains.kp_nm_per_rad:g}_{gains.kd_nms_per_rad:g}_{gains.reference_rad:g}"
+                row[key] = _triple(wilson_interval(int(hits.sum()), hits.size))
+                row[f"learned_minus_{key}"] = _triple(two_way_bootstrap_interval(mat, hits))
             base = table.get(args.baseline or "", {}).get(height)
             if base is not None and name != args.baseline:
                 paired = sorted(set(walkers) & set(base[1]))
@@ -183,12 +216,31 @@ def main() -> None:
             line += f"learned {f(row['learned'])}"
             if "pd" in row:
                 line += f"; PD {f(row['pd'])}; learned - PD {f(row['learned_minus_pd'], '+')}"
+            for key in [k for k in row if k.startswith("pd_")]:
+                line += f"; {key} {f(row[key])}; learned - {key} {f(row['learned_minus_' + key], '+')}"
             if row.get("against_baseline"):
                 line += f"; against {args.baseline} ({row['paired_seeds']} seeds) "
                 line += f"{f(row['against_baseline'], '+')}"
             elif "not_paired" in row:
                 line += f"; not paired with {args.baseline}: {row['not_paired']}"
             print(line)
+
+
+def _pd_variant(
+    results: Path, gains: PDGains, config: dict[str, Any], height_cm: float, floors: int, seed: int
+) -> np.ndarray:
+    """Successes (0/1 per floor) of Meta's PD with ``gains`` on the first ``floors`` floors, kept
+    in the results folder and tested only once."""
+    name = f"pd-{gains.kp_nm_per_rad:g}-{gains.kd_nms_per_rad:g}-{gains.reference_rad:g}-{height_cm:g}.json"
+    path = results / f"floors{floors}-seed{seed}" / name
+    run = RunConfig.from_dict(config)
+    if path.is_file():
+        ev = read_json(path)
+    else:
+        ev = evaluate_on_floors(PDController(gains), run, height_cm / 100.0, floors, seed)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(path, ev | {"controller": "pd", "gains": list(astuple(gains))})
+    return floor_outcomes(ev, run.max_footsteps)
 
 
 if __name__ == "__main__":

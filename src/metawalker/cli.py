@@ -646,6 +646,8 @@ def cmd_learn(args: argparse.Namespace) -> int:
         fields["seed"] = args.seed
     if args.randomize is not None:
         fields["randomize"] = args.randomize
+    if args.preset is not None:
+        fields["preset"] = args.preset
     initial, init, origin, t0, runs0, coder = None, None, None, 0.0, 0, None
     if args.from_file:
         try:
@@ -1095,7 +1097,7 @@ def _hz(args: argparse.Namespace) -> dict[str, float]:
 # --------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``metawalker`` command."""
-    from metawalker.runs import MAX_MINUTES, RANDOMIZE
+    from metawalker.runs import MAX_MINUTES, PRESETS, RANDOMIZE
     from metawalker.runtime.cexport import DEFAULT_WEIGHTS, WEIGHT_TYPES
     from metawalker.task.spec import MAX_EPISODE_S, MIN_CONTROL_HZ
 
@@ -1140,6 +1142,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="learn on robots drawn anew every learning run (domain randomisation): mix, or one "
         "perturbation of 'metawalker transfer' (default: the --from policy's, else none: the paper)",
+    )
+    lp.add_argument(
+        "--preset",
+        choices=list(PRESETS),
+        default=None,
+        help="a named bundle of settings beyond the paper's learner, expanded before the options "
+        "given here (which win): "
+        + "; ".join(f"{p.name}: {p.reason}" for p in PRESETS.values()),
     )
     _spec_options(lp, LEARN_SETTINGS, "the --from policy's, else ")
     lp.add_argument(

@@ -126,3 +126,23 @@ def to_dict(obj: Any) -> Any:
     if isinstance(obj, tuple | list):
         return [to_dict(v) for v in obj]
     return obj
+
+
+def lazy_exports(package: str, homes: dict[str, str], namespace: dict[str, Any]) -> tuple[Any, Any]:
+    """A package's ``__getattr__`` and ``__dir__`` that import each name of ``homes``
+    (``{name: submodule}``) from its submodule on first use and keep it in ``namespace``
+    (the package's ``globals()``), so that importing the package imports none of them."""
+    import importlib
+
+    def getattr_(name: str) -> Any:
+        home = homes.get(name)
+        if home is None:
+            raise AttributeError(f"module {package!r} has no attribute {name!r}")
+        value = getattr(importlib.import_module(f"{package}.{home}"), name)
+        namespace[name] = value
+        return value
+
+    def dir_() -> list[str]:
+        return sorted({*namespace, *homes})
+
+    return getattr_, dir_

@@ -32,7 +32,8 @@ from typing import Any
 import numpy as np
 
 from metawalker import __version__
-from metawalker.configtools import FieldError, from_dict, to_dict
+from metawalker.configtools import ConfigError, FieldError, from_dict, to_dict
+from metawalker.control.gains import RESIDUAL_DEFAULTS, RESIDUAL_RANGES, residual_inner_pd, residual_offsets
 from metawalker.io.files import write_json_atomic, write_text_atomic
 from metawalker.io.policyfile import save_policy
 from metawalker.learning.qlambda import LearnerParams, LearningController, QLambdaAgent, WeightInit
@@ -69,9 +70,70 @@ RANDOMIZE = ("none", *(c for c in CONDITIONS if c != "nominal"))
 """What a learning session may randomise: nothing, one perturbation or the mix."""
 
 
-OMITTED_AT_DEFAULT = {"randomize": "none", **{name: getattr(GaitLogic, name) for name in GAIT_SETTINGS}}
+OMITTED_AT_DEFAULT = {
+    "randomize": "none",
+    **{name: getattr(GaitLogic, name) for name in GAIT_SETTINGS},
+    **RESIDUAL_DEFAULTS,
+}
 """Settings added after runs were published: written to run files (and so to run ids) only when
 they differ from these defaults."""
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A named bundle of run settings, beyond the paper's learner.
+
+    :param name: the name (``--preset NAME``, ``[run] preset = "NAME"``).
+    :param reason: why, in one line.
+    :param settings: the run settings it sets (nested tables as dicts, e.g. ``learner``).
+    """
+
+    name: str
+    reason: str
+    settings: dict[str, Any]
+
+
+_RESIDUAL = {"residual_pd_nm": 2.0, "learner": {"n_actions": 21, "init_low": 0.0, "init_high": 0.0}}
+_ROBUST_PD = {"residual_pd_kp": 40.0, "residual_pd_kd": 2.0, "residual_pd_reference_rad": 0.7}
+
+PRESETS: dict[str, Preset] = {
+    p.name: p
+    for p in (
+        Preset("paper", "the paper's learner as published: every default", {}),
+        Preset(
+            "footstep030",
+            "a heel strike needs a 0.3 m step: no reward for the short stumbling steps that end on tiles",
+            {"min_step_length_m": 0.3},
+        ),
+        Preset(
+            "residual",
+            "learn an offset of +-2 N m on Meta's PD (in the loop at 2 kHz), starting at the PD's own walk",
+            _RESIDUAL,
+        ),
+        Preset(
+            "residual_robust",
+            "the residual on the gain grid's most tile-robust PD (Kp 40, Kd 2, reference 0.7 rad)",
+            _RESIDUAL | _ROBUST_PD,
+        ),
+    )
+}
+"""The presets, by name. A preset is expanded into its settings before a run's id is made,
+so a preset and its settings spelled out give the same run."""
+
+
+def expand_preset(data: dict[str, Any], path: str = "run") -> dict[str, Any]:
+    """``data`` with its ``preset`` key replaced by the preset's settings (``data``'s own
+    settings win; nested tables are merged key by key)."""
+    name = data["preset"]
+    if not isinstance(name, str) or name not in PRESETS:
+        raise ConfigError(f"{path}.preset: unknown preset {name!r} (the presets: {', '.join(PRESETS)})")
+    out = {k: v for k, v in data.items() if k != "preset"}
+    for key, value in PRESETS[name].settings.items():
+        if isinstance(value, dict) and isinstance(out.get(key, {}), dict):
+            out[key] = value | out.get(key, {})
+        else:
+            out.setdefault(key, value)
+    return out
 
 
 @dataclass(frozen=True)
@@ -108,6 +170,14 @@ class RunConfig(TaskSpec):
         randomisation): ``none`` (the paper), ``mix`` (every perturbation of
         :data:`metawalker.task.perturbations.MIX`) or one perturbation's name
         (``delay``, ``sensor_noise``, ...); on the level floor only.
+    :param residual_pd_nm: 0 (the paper): the learned action is the hip torque. Above 0:
+        Meta's PD runs in the physics loop at 2 kHz and the learned action, chosen at the
+        control rate, is an offset in [-residual_pd_nm, +residual_pd_nm] N m added to its
+        torque before the motor's clip (``learner.n_actions`` offsets, odd so that 0 is one,
+        ordered 0 first, so that equal initial weights start at the PD's own walk).
+    :param residual_pd_kp: the residual's PD gain on the inter-thigh angle (N m/rad).
+    :param residual_pd_kd: its gain on the angle's rate (N m s/rad).
+    :param residual_pd_reference_rad: its reference lead of the swing thigh (rad).
     """
 
     seed: int = 0
@@ -117,6 +187,10 @@ class RunConfig(TaskSpec):
     learner: LearnerParams = field(default_factory=LearnerParams)
     tiles: TileCodingConfig = field(default_factory=TileCodingConfig)
     randomize: str = "none"
+    residual_pd_nm: float = RESIDUAL_DEFAULTS["residual_pd_nm"]
+    residual_pd_kp: float = RESIDUAL_DEFAULTS["residual_pd_kp"]
+    residual_pd_kd: float = RESIDUAL_DEFAULTS["residual_pd_kd"]
+    residual_pd_reference_rad: float = RESIDUAL_DEFAULTS["residual_pd_reference_rad"]
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -134,12 +208,37 @@ class RunConfig(TaskSpec):
                 f"got terrain {self.terrain!r}" + (" with terrain_changes" if self.terrain_changes else ""),
             )
 
+        require_range("residual_pd_nm", self.residual_pd_nm, 0.0, self.torque_limit_nm, "N m")
+        for name, (low, high, unit) in RESIDUAL_RANGES.items():
+            require_range(name, getattr(self, name), low, high, unit)
+        if self.residual_pd_nm > 0 and self.learner.n_actions % 2 == 0:
+            raise FieldError(
+                "learner.n_actions",
+                f"must be odd with a residual on the PD (so that an offset of 0 is an action), "
+                f"got {self.learner.n_actions}",
+            )
+
+    def actions(self) -> np.ndarray:
+        """The learner's actions (N m): hip torques evenly spaced over [-limit, limit] (the
+        paper), or with a residual the offsets on Meta's PD, 0 first, then -d, +d, -2d, ..."""
+        if self.residual_pd_nm <= 0:
+            return self.learner.actions(self.torque_limit_nm)
+        return residual_offsets(self.learner.n_actions, self.residual_pd_nm)
+
+    def inner_pd(self) -> tuple | None:
+        """What the learned controller hands the Walker: ``None``, or Meta's PD with the residual."""
+        return residual_inner_pd(self.to_dict())
+
     @classmethod
     def from_dict(cls, data: dict[str, Any], path: str = "run") -> RunConfig:
         """Build from a plain dict; errors name the key path (e.g. ``run.learner.alpha``).
 
-        Older files kept the torque limit as ``learner.torque_limit_nm``; it is read there too.
+        A ``preset`` key names a bundle of settings (:data:`PRESETS`) expanded first; the
+        dict's own settings override the preset's. Older files kept the torque limit as
+        ``learner.torque_limit_nm``; it is read there too.
         """
+        if "preset" in data:
+            data = expand_preset(data, path)
         learner = data.get("learner")
         if isinstance(learner, dict) and "torque_limit_nm" in learner:
             data = dict(data, learner={k: v for k, v in learner.items() if k != "torque_limit_nm"})
@@ -221,7 +320,7 @@ def make_episode(config: TaskSpec, terrain: str | None = None, *, scheme: bool =
 
 def make_coder(config: RunConfig) -> TileCoder:
     """The tile coder of a learning session (seeded from the session's seed)."""
-    return TileCoder(config.tiles, config.learner.actions(config.torque_limit_nm), seed=config.seed)
+    return TileCoder(config.tiles, config.actions(), seed=config.seed)
 
 
 def check_coder_fits(coder: TileCoder, config: RunConfig) -> None:
@@ -233,7 +332,7 @@ def check_coder_fits(coder: TileCoder, config: RunConfig) -> None:
             "the policy's tile coding differs from the session's (tiles: the policy has "
             f"{to_dict(coder.config)}, the session {to_dict(config.tiles)})"
         )
-    actions = config.learner.actions(config.torque_limit_nm)
+    actions = config.actions()
     if coder.actions.shape != actions.shape or not np.array_equal(coder.actions, actions):
         raise ValueError(
             f"the policy's {coder.actions.size} torques span [{coder.actions.min():g}, "
@@ -257,8 +356,9 @@ class Session:
     ) -> None:
         self.config = config
         self.agent = agent
-        self.learner = LearningController(agent, 1.0 / config.control_hz, learning_time_s)
-        self.greedy = agent.greedy_controller()
+        inner_pd = config.inner_pd()
+        self.learner = LearningController(agent, 1.0 / config.control_hz, learning_time_s, inner_pd)
+        self.greedy = agent.greedy_controller(inner_pd=inner_pd)
         self.learning_runs = learning_runs
         self.terrain_spec = config.terrain
         self.episode = make_episode(config)
@@ -492,7 +592,9 @@ def curve_csv(curve: list[TestResult]) -> str:
 
 
 __all__ = [
+    "PRESETS",
     "LearnResult",
+    "Preset",
     "RunConfig",
     "Session",
     "TerrainChange",

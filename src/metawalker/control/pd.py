@@ -18,33 +18,14 @@ same law with no damping and a zero reference (:func:`hip_spring`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from metawalker.control.base import FixedController
+from metawalker.control.gains import PD_RATE_HZ, PDGains
 from metawalker.robot.params import META
 
-PD_RATE_HZ = 2000.0
-"""Rate of Meta's PD controller (Hz). *[choice]*: a 2005 embedded motor controller
-ran its loop at 1-2 kHz; 2 kHz is every physics step of the default 0.5 ms step, so
-the PD acts at every step of the simulated physics (and the limit-cycle analysis,
-which places its section between physics steps, applies to it directly)."""
-
-
-@dataclass(frozen=True)
-class PDGains:
-    """Gains of Meta's PD hip controller.
-
-    :param kp_nm_per_rad: proportional gain on the inter-thigh angle (N m/rad).
-    :param kd_nms_per_rad: derivative gain on its rate (N m s/rad).
-    :param reference_rad: reference angle of the swing thigh ahead of the stance
-        thigh (rad).
-    """
-
-    kp_nm_per_rad: float = 20.0
-    kd_nms_per_rad: float = 3.0
-    reference_rad: float = 0.6
+__all__ = ["PD_RATE_HZ", "PDController", "PDGains", "ZeroController", "hip_spring"]
 
 
 class PDController(FixedController):

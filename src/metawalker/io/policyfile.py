@@ -66,6 +66,7 @@ import numpy as np
 
 from metawalker import __version__
 from metawalker.configtools import ConfigError, from_dict
+from metawalker.control.gains import RESIDUAL_RANGES, residual_inner_pd, residual_offsets
 from metawalker.io.files import atomic_path
 from metawalker.learning.qlambda import GreedyPolicy, LearnerParams, QLambdaAgent, WeightInit
 from metawalker.learning.tilecoding import STATE_NAMES, TileCoder, TileCodingConfig, action_tile_coords
@@ -152,7 +153,8 @@ class Policy:
     def greedy_controller(self) -> GreedyPolicy:
         """A controller that runs the policy greedily (no learning, no exploration)."""
         problem = self.config.get("problem", "")
-        return GreedyPolicy(self.weights, self.coder, f"learned ({problem})" if problem else "learned")
+        name = f"learned ({problem})" if problem else "learned"
+        return GreedyPolicy(self.weights, self.coder, name, residual_inner_pd(self.config))
 
 
 def config_init(config: dict[str, Any], table_size: int) -> WeightInit:
@@ -433,7 +435,20 @@ def check_arrays(meta: dict[str, Any], data: dict[str, np.ndarray]) -> None:
         raise ValueError(f"{actions.size} actions, config.learner.n_actions is {learner.n_actions}")
     if not np.all(np.isfinite(actions)) or np.any(np.abs(actions) > limit * (1 + 1e-9)):
         raise ValueError(f"actions must be finite torques within +-{limit:g} N m (config.torque_limit_nm)")
-    if np.any(np.diff(actions) <= 0):
+    residual = config.get("residual_pd_nm", 0.0)
+    require_range("config.residual_pd_nm", residual, 0.0, float(limit), "N m")
+    for name, (low, high, unit) in RESIDUAL_RANGES.items():
+        if name in config:
+            require_range(f"config.{name}", config[name], low, high, unit)
+    if residual > 0:
+        if learner.n_actions % 2 == 0 or not np.array_equal(
+            actions, residual_offsets(learner.n_actions, residual)
+        ):
+            raise ValueError(
+                f"actions must be the residual's {learner.n_actions} offsets within +-{residual:g} N m "
+                "(config.residual_pd_nm), 0 first"
+            )
+    elif np.any(np.diff(actions) <= 0):
         raise ValueError("actions must be increasing torques")
     if not np.all(np.isfinite(data["coder_lows"])):
         raise ValueError("coder_lows must be finite")

@@ -482,9 +482,10 @@ class QLambdaAgent:
         self.greedy(state)
         return self._q.copy()
 
-    def greedy_controller(self, name: str = "learned") -> GreedyPolicy:
-        """A controller that runs the agent's current weights greedily (shared, not copied)."""
-        return GreedyPolicy(self.weights, self.coder, name)
+    def greedy_controller(self, name: str = "learned", inner_pd: tuple | None = None) -> GreedyPolicy:
+        """A controller that runs the agent's current weights greedily (shared, not copied);
+        ``inner_pd`` as :class:`GreedyPolicy` takes it."""
+        return GreedyPolicy(self.weights, self.coder, name, inner_pd)
 
 
 class GreedyPolicy:
@@ -495,12 +496,16 @@ class GreedyPolicy:
     :param weights: the Q function's weights (used as given, not copied).
     :param coder: the tile coder the weights belong to.
     :param name: a label for reports.
+    :param inner_pd: ``None`` (the paper: the action is the hip torque), or Meta's PD law,
+        its rate and ``True`` (``(gains, rate_hz, True)``): the PD runs in the physics loop
+        and the action is a residual offset added to its torque (see ``Walker.set_pd``).
     """
 
-    inner_pd = None
-
-    def __init__(self, weights: np.ndarray, coder: TileCoder, name: str = "learned") -> None:
+    def __init__(
+        self, weights: np.ndarray, coder: TileCoder, name: str = "learned", inner_pd: tuple | None = None
+    ) -> None:
         self.name = name
+        self.inner_pd = inner_pd
         self.coder = coder
         self._w = weights
         self._coder_args = coder.kernel_args()
@@ -517,7 +522,7 @@ class GreedyPolicy:
         return self._greedy(self._w, obs, *self._coder_args, self._feats, self._q)
 
     def torque(self, obs: np.ndarray) -> float:
-        """Swing-leg hip torque (N m) of the greedy action."""
+        """Swing-leg hip torque (N m) of the greedy action (the offset on the PD's, for a residual)."""
         return float(self._torques[self.action(obs)])
 
     def observe(self, reward: float, obs: np.ndarray, outcome: Outcome | None) -> None:
@@ -536,13 +541,20 @@ class LearningController:
     :param agent: the learner.
     :param control_dt_s: the control step (s), the time one transition takes.
     :param learning_time_s: learning time already behind the agent (s).
+    :param inner_pd: as :class:`GreedyPolicy` takes it (a residual on Meta's PD), or ``None``.
     """
 
     name = "qlambda"
-    inner_pd = None
 
-    def __init__(self, agent: QLambdaAgent, control_dt_s: float, learning_time_s: float = 0.0) -> None:
+    def __init__(
+        self,
+        agent: QLambdaAgent,
+        control_dt_s: float,
+        learning_time_s: float = 0.0,
+        inner_pd: tuple | None = None,
+    ) -> None:
         self.agent = agent
+        self.inner_pd = inner_pd
         self.learning_time_s = learning_time_s
         self.blowups = 0
         self._dt = control_dt_s

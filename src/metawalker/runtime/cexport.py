@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from metawalker.control.gains import residual_inner_pd
 from metawalker.io.files import write_text_atomic
 from metawalker.io.policyfile import Policy
 from metawalker.learning.tilecoding import STATE_NAMES
@@ -232,6 +233,11 @@ def export_c(
     :param robot: the robot, for its leg lengths.
     """
     _weight_type(weights)
+    if residual_inner_pd(policy.config) is not None:
+        raise ValueError(
+            "the policy is a residual on Meta's PD (config.residual_pd_nm > 0), which the C controller "
+            "does not run yet: run it on board with 'metawalker onboard' (the NumPy runtime does)"
+        )
     gait = gait if gait is not None else policy.task_spec().gait()
     gait.validate()
     out = Path(out_dir)

@@ -40,6 +40,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 
 from metawalker.configtools import from_dict
+from metawalker.control.gains import PDGains, residual_inner_pd
 from metawalker.io.policyfile import Policy, load_policy, save_policy
 from metawalker.learning.qlambda import PLAIN, LearnerParams, QLambdaAgent
 from metawalker.robot.logic import (
@@ -145,6 +146,9 @@ class OnboardController:
         self._max_footsteps = self.spec.max_footsteps
         self._timeout_s = self.spec.episode_timeout_s - 1e-9
         self._torques = policy.coder.actions
+        residual = residual_inner_pd(config)
+        self.residual_pd: PDGains | None = None if residual is None else residual[0]
+        """Meta's PD under a residual policy (its torque plus the learned offset, every tick), or ``None``."""
         self._coder_args = policy.coder.kernel_args()
         n_actions, n_tilings = len(self._torques), policy.coder.n_tilings
         self._feats = np.zeros((n_actions, n_tilings), dtype=np.int64)
@@ -275,6 +279,8 @@ class OnboardController:
             )
         self._prev = readings
         self._ticks += 1
+        if self.residual_pd is not None:
+            self._set_torque()  # Meta's PD, at every hardware tick, on the new readings
         if fell:
             self._end_control_step(readings, Outcome.FELL)
         return self.command
@@ -381,6 +387,20 @@ class OnboardController:
 
     def _set_torque(self) -> None:
         swing = self._torques[self._action]
+        gains = self.residual_pd
+        if gains is not None:
+            # The simulator's in-loop PD law (sim.kernel._pd_law), with the offset, on the readings.
+            r, stance = self._prev, int(self._ks[KS_STANCE])
+            hips, rates = (r.hip_l_rad, r.hip_r_rad), (r.hip_rate_l_rps, r.hip_rate_r_rps)
+            lead, lead_rate = hips[stance] - hips[1 - stance], rates[stance] - rates[1 - stance]
+            tau = gains.kp_nm_per_rad * (gains.reference_rad - lead) - gains.kd_nms_per_rad * lead_rate
+            offset = float(swing)
+            if offset != 0.0:
+                tau += offset
+            limit = self.torque_limit_nm
+            tau = limit if tau > limit else (-limit if tau < -limit else tau)
+            self._torque = -tau if stance == 1 else tau
+            return
         tau = float(-swing if self._ks[KS_STANCE] != 0 else swing)
         limit = self.torque_limit_nm
         self._torque = limit if tau > limit else (-limit if tau < -limit else tau)

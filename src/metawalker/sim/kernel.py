@@ -109,7 +109,8 @@ CFG_PD_KD = LC_SIZE + 5  # PD gain on its rate (N m s/rad)
 CFG_PD_REF = LC_SIZE + 6  # PD reference lead (rad)
 CFG_TORQUE_LIMIT = LC_SIZE + 7  # motor torque limit (N m)
 CFG_TORQUE_COMMAND = LC_SIZE + 8  # the controller's motor torque (N m); clipped and held while the PD is off
-CFG_COLLIDER_R = LC_SIZE + 9  # radii of the L_COLLIDER spheres (m), in that order
+CFG_PD_OFFSET = LC_SIZE + 9  # a residual added to the PD law before its clip (N m, swing-leg frame)
+CFG_COLLIDER_R = LC_SIZE + 10  # radii of the L_COLLIDER spheres (m), in that order
 CFG_SIZE = CFG_COLLIDER_R + N_COLLIDERS
 
 # Actuation state (float64 array) of the second loop; see make_actuated_stepper.
@@ -253,8 +254,12 @@ def _write_obs(qpos, qvel, lay, stance, obs):
 
 @_jit
 def _pd_law(lead, lead_rate, stance, cfg):
-    """Meta's PD law on the motor for the swing thigh's lead (rad) and its rate (rad/s)."""
+    """Meta's PD law on the motor for the swing thigh's lead (rad) and its rate (rad/s),
+    plus the residual offset a learner chose (swing-leg frame, 0 without one)."""
     tau = cfg[CFG_PD_KP] * (cfg[CFG_PD_REF] - lead) - cfg[CFG_PD_KD] * lead_rate
+    offset = cfg[CFG_PD_OFFSET]
+    if offset != 0.0:
+        tau += offset
     limit = cfg[CFG_TORQUE_LIMIT]
     tau = limit if tau > limit else (-limit if tau < -limit else tau)
     # Motor frame: positive swings the right leg forward relative to the left.

@@ -259,6 +259,7 @@ class Walker:
         self._obs = np.zeros(K.OBS_SIZE)
         g = self.gait
         self._cfg = np.zeros(K.CFG_SIZE)
+        self._residual = False
         L.logic_config(self._cfg, g, self.physics.physics_dt_s, params)
         self._cfg[K.CFG_TOUCH_N] = g.touch_threshold_n
         self._cfg[K.CFG_MAX_SPEED] = g.max_speed
@@ -479,7 +480,7 @@ class Walker:
         return int(self._lay[{"hip": K.L_VHIP, "knee": K.L_VKNEE, "ankle": K.L_VANKLE}[joint] + side])
 
     # ------------------------------------------------------------------ Meta's PD
-    def set_pd(self, gains: PDLaw | None, rate_hz: float | None = None) -> None:
+    def set_pd(self, gains: PDLaw | None, rate_hz: float | None = None, residual: bool = False) -> None:
         """Run Meta's PD hip controller inside the physics loop at its own rate.
 
         With ``gains`` set, every ``1 / rate_hz`` seconds of physics the motor
@@ -490,8 +491,15 @@ class Walker:
         the torque given to :meth:`step` is then ignored. ``rate_hz=None`` runs
         it at every physics step. ``gains=None`` switches it off (the torque
         given to :meth:`step` is held for the whole control step).
+
+        ``residual``: the torque given to :meth:`step` is not ignored but read as an
+        offset (N m, in the swing leg's frame at the control step's start) added to the
+        PD law before its clip, and mirrored with it at every physics step: a learner's
+        residual on Meta's PD.
         """
         cfg = self._cfg
+        self._residual = gains is not None and residual
+        cfg[K.CFG_PD_OFFSET] = 0.0
         if gains is None:
             cfg[K.CFG_PD_EVERY] = 0.0
             return
@@ -504,6 +512,11 @@ class Walker:
         cfg[K.CFG_PD_KD] = gains.kd_nms_per_rad
         cfg[K.CFG_PD_REF] = gains.reference_rad
         self._ks[K.KS_PD_COUNTDOWN] = 0.0
+
+    @property
+    def pd_residual(self) -> bool:
+        """Whether the torque given to :meth:`step` is an offset on Meta's PD (see :meth:`set_pd`)."""
+        return self._residual
 
     @property
     def pd_rate_hz(self) -> float | None:
@@ -621,6 +634,8 @@ class Walker:
         tau = float(hip_torque_nm)
         if not math.isfinite(tau):
             raise ValueError(f"hip torque must be finite, got {hip_torque_nm!r}")
+        if self._residual:
+            self._cfg[K.CFG_PD_OFFSET] = tau if self._ks[K.KS_STANCE] == 0 else -tau
         if self._act is None:
             self._cfg[K.CFG_TORQUE_COMMAND] = tau
         else:

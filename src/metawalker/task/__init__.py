@@ -15,8 +15,7 @@ runtime uses them on the robot.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from metawalker.configtools import lazy_exports
 
 _HOME = {
     "Controller": "episode",
@@ -34,17 +33,7 @@ _HOME = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    home = _HOME.get(name)
-    if home is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *_HOME])
+__getattr__, __dir__ = lazy_exports(__name__, _HOME, globals())
 
 
 __all__ = [  # imported on first use (__getattr__)

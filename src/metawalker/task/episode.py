@@ -41,7 +41,8 @@ class Controller(Protocol):
     onto the motor. ``observe`` then gets the step's reward, the new state and
     the outcome (``None`` while the episode goes on): a learner learns there.
     ``inner_pd``, when not ``None``, is a PD law (with ``rate_hz``) that the
-    Walker runs at its own rate inside the physics loop instead of the torque.
+    Walker runs at its own rate inside the physics loop instead of the torque;
+    with a third item ``True`` the torque is a residual offset added to the PD's.
     """
 
     name: str
@@ -250,6 +251,12 @@ class Episode:
         )
 
 
+def pd_residual(inner_pd: tuple | None) -> bool:
+    """Whether a controller's ``inner_pd`` makes its torque an offset on the PD's
+    (``(gains, rate_hz, True)``) rather than ignored (``(gains, rate_hz)``)."""
+    return inner_pd is not None and len(inner_pd) > 2 and bool(inner_pd[2])
+
+
 def run_episode(
     episode: Episode,
     controller: Controller,
@@ -264,7 +271,9 @@ def run_episode(
     it lean.
     """
     walker = episode.walker
-    inner: tuple[PDLaw, float | None] | None = getattr(controller, "inner_pd", None)
+    inner: tuple[PDLaw, float | None] | tuple[PDLaw, float | None, bool] | None = getattr(
+        controller, "inner_pd", None
+    )
     walker.set_pd(*(inner if inner is not None else (None,)))
     obs = episode.reset(initial)
     controller.reset(obs)

@@ -37,7 +37,7 @@ from metawalker.robot.mjcf import SimOptions
 from metawalker.robot.params import META, RobotParams
 from metawalker.robot.terrain import FlatTerrain, Terrain, TileTerrain
 from metawalker.sim.walker import Actuation, Walker
-from metawalker.task.episode import Controller, Episode, EpisodeSummary, run_episode
+from metawalker.task.episode import Controller, Episode, EpisodeSummary, pd_residual, run_episode
 from metawalker.task.rewards import RewardScheme
 from metawalker.task.spec import EpisodeSpec, Outcome
 
@@ -324,7 +324,8 @@ class SensedController:
             if self.inner_pd is not None and self._noisy
             else None
         )
-        self._sense = self.inner_pd is None and draw.senses
+        # A residual on the PD sees the sensors too; a plain in-loop PD reads its own.
+        self._sense = draw.senses and (self.inner_pd is None or pd_residual(self.inner_pd))
         self._seen = np.zeros(6)
 
     def _see(self, obs: np.ndarray) -> np.ndarray:

@@ -1,0 +1,179 @@
+"""Learners beyond the paper: presets, and the residual on Meta's PD."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from metawalker.configtools import ConfigError
+from metawalker.control.pd import PDController, PDGains
+from metawalker.experiments.tasks import Task
+from metawalker.io.policyfile import load_policy
+from metawalker.learning.qlambda import LearningController, QLambdaAgent
+from metawalker.runs import PRESETS, RunConfig, learn, make_episode
+from metawalker.runtime import OnboardController
+from metawalker.sim.walker import Walker
+from metawalker.task.episode import Episode, run_episode
+
+
+def _spelled_out(name: str) -> dict:
+    """The preset's settings written out by hand, as a user would without the preset."""
+    settings = PRESETS[name].settings
+    return {k: (dict(v) if isinstance(v, dict) else v) for k, v in settings.items()}
+
+
+@pytest.mark.parametrize("name", list(PRESETS))
+def test_a_preset_and_its_settings_spelled_out_give_the_same_run_id(name: str) -> None:
+    given = {"problem": "walk", "seed": 3, "minutes": 60.0}
+    by_name = RunConfig.from_dict(given | {"preset": name})
+    by_hand = RunConfig.from_dict(given | _spelled_out(name))
+    assert by_name == by_hand
+    ids = {Task("learn", config=c, label="x").run_id for c in (by_name, by_hand)}
+    assert len(ids) == 1
+
+
+def test_the_paper_preset_changes_nothing_and_keeps_the_published_run_ids() -> None:
+    assert RunConfig.from_dict({"preset": "paper", "seed": 7}).to_dict() == RunConfig(seed=7).to_dict()
+    assert not any(k.startswith("residual") for k in RunConfig(seed=7).to_dict())
+
+
+def test_settings_given_beside_a_preset_win() -> None:
+    config = RunConfig.from_dict({"preset": "residual", "residual_pd_nm": 1.0, "learner": {"n_actions": 11}})
+    assert config.residual_pd_nm == 1.0 and config.learner.n_actions == 11
+    assert config.learner.init_high == 0.0  # the rest of the preset's learner table stays
+
+
+def test_an_unknown_preset_names_the_presets() -> None:
+    with pytest.raises(ConfigError, match=r"run\.preset: unknown preset 'nope'.*residual"):
+        RunConfig.from_dict({"preset": "nope"}, "run")
+
+
+def test_a_residual_needs_an_odd_number_of_offsets_and_a_range_within_the_motor() -> None:
+    with pytest.raises(ConfigError, match="n_actions: must be odd"):
+        RunConfig.from_dict({"preset": "residual", "learner": {"n_actions": 20}})
+    with pytest.raises(ConfigError, match="residual_pd_nm: must be in"):
+        RunConfig.from_dict({"preset": "residual", "residual_pd_nm": 9.0})
+
+
+def test_residual_offsets_start_at_zero_and_span_the_range() -> None:
+    actions = RunConfig.from_dict({"preset": "residual"}).actions()
+    assert actions[0] == 0.0 and len(actions) == 21
+    assert actions.min() == -2.0 and actions.max() == 2.0
+    assert np.allclose(np.sort(actions), np.linspace(-2.0, 2.0, 21))
+
+
+def _walk(controller, seconds: float = 3.0) -> list[np.ndarray]:
+    walker = Walker()
+    inner = controller.inner_pd
+    walker.set_pd(*inner)
+    walker.reset()
+    states = []
+    for _ in range(round(seconds * walker.control_hz)):
+        walker.step_symmetric(controller.torque(walker.obs))
+        states.append(walker.data.qpos.copy())
+    return states
+
+
+class _Offset:
+    """A residual controller that always asks for the same offset."""
+
+    name = "offset"
+
+    def __init__(self, offset_nm: float, gains: PDGains) -> None:
+        self.offset, self.inner_pd = offset_nm, (gains, None, True)
+
+    def torque(self, obs: np.ndarray) -> float:
+        return self.offset
+
+
+def test_a_zero_residual_is_meta_s_pd_bit_for_bit() -> None:
+    pd = PDController(rate_hz=None)
+    assert [s.tobytes() for s in _walk(_Offset(0.0, pd.gains))] == [s.tobytes() for s in _walk(pd)]
+
+
+def test_a_constant_residual_is_the_pd_with_its_reference_moved_by_offset_over_kp() -> None:
+    # kp (ref - lead) + c == kp (ref + c / kp - lead): the offset is added before the clip and
+    # mirrored with the PD at every heel strike (a wrongly mirrored one walks another gait).
+    gains, c = PDGains(), 0.8
+    moved = PDController(
+        PDGains(gains.kp_nm_per_rad, gains.kd_nms_per_rad, gains.reference_rad + c / 20.0), rate_hz=None
+    )
+    plain = _walk(PDController(rate_hz=None))
+    a, b = _walk(_Offset(c, gains)), _walk(moved)
+    assert np.max(np.abs(np.array(a) - np.array(b))) < 1e-6
+    assert np.max(np.abs(np.array(a) - np.array(plain))) > 1e-3
+
+
+def test_a_fresh_residual_learner_walks_as_meta_s_pd(tmp_path: Path) -> None:
+    config = RunConfig.from_dict({"preset": "residual", "seed": 2, "minutes": 0.2})
+    pd = run_episode(make_episode(config, scheme=False), PDController())
+    result = learn(config, out_dir=tmp_path)
+    first = result.curve[0]
+    assert first.footsteps == 16 and first.hip_speed_mps == pytest.approx(pd.hip_speed_mps, rel=0.02)
+    # The policy file keeps the residual: loaded, it runs Meta's PD with its offsets.
+    policy = load_policy(tmp_path / "policy.npz")
+    greedy = policy.greedy_controller()
+    assert greedy.inner_pd is not None and greedy.inner_pd[2] is True
+    loaded = run_episode(make_episode(config, scheme=False), greedy)
+    own = run_episode(
+        make_episode(config, scheme=False), result.agent.greedy_controller(inner_pd=config.inner_pd())
+    )
+    assert loaded == own
+    assert loaded.footsteps == result.curve[-1].footsteps
+
+
+# --------------------------------------------------------------------------- on board
+def _traced(config: RunConfig, controller, terrain: str = "flat") -> tuple:
+    """The simulator's walk of ``controller``: every tick's readings and applied torque, the control ends."""
+    start, ticks, torques, ends = [], [], [], []
+    episode = make_episode(config, terrain)
+    traced = Episode(
+        episode.walker,
+        episode.spec,
+        episode.scheme,
+        on_physics_step=lambda w: (ticks.append(w.readings()), torques.append(float(w.data.ctrl[0]))),
+    )
+
+    def on_step(ep: Episode) -> None:
+        if ep.last is None:
+            start.append(ep.walker.readings())
+        else:
+            ends.append(len(ticks))
+
+    summary = run_episode(traced, controller, on_step=on_step)
+    return start[0], ticks, torques, ends, summary
+
+
+def _replay(ctl: OnboardController, start, ticks, torques, ends) -> None:
+    cmd = ctl.start(start)
+    assert cmd.hip_torque_nm == torques[0]
+    for j, readings in enumerate(ticks):
+        cmd = ctl.on_physics_tick(readings)
+        if j + 1 in ends and ctl.outcome is None:
+            cmd = ctl.on_control_tick(readings)
+        if j + 1 < len(ticks):
+            assert cmd.hip_torque_nm == torques[j + 1], f"torque of tick {j + 1}"
+
+
+def test_the_on_board_runtime_runs_the_residual_tick_by_tick_as_the_simulator(tmp_path: Path) -> None:
+    config = RunConfig.from_dict({"preset": "residual", "seed": 4, "minutes": 0.3, "terrain": "tiles:1.5"})
+    result = learn(config, out_dir=tmp_path)
+    assert len(set(result.agent.weights.tolist())) > 1  # it learned: not the all-zero table
+    greedy = load_policy(tmp_path / "policy.npz").greedy_controller()
+    walk = _traced(config, greedy, "tiles:1.5:3")
+    assert len(set(walk[2])) > 100  # Meta's PD plus the offsets: a new torque at every tick
+    _replay(OnboardController.from_file(tmp_path / "policy.npz"), *walk[:4])
+    # Learning on board: the same weights as the simulator's learner after two episodes.
+    policy = load_policy(tmp_path / "policy.npz")
+    agent = QLambdaAgent(policy.coder, config.learner, config.seed, weights=policy.weights)
+    learner = LearningController(
+        agent, 1 / config.control_hz, policy.metadata["learning_time_s"], config.inner_pd()
+    )
+    walks = [_traced(config, learner, f"tiles:1.5:{k}") for k in (5, 6)]
+    ctl = OnboardController.from_file(tmp_path / "policy.npz", keep_learning=True)
+    for walk in walks:
+        _replay(ctl, *walk[:4])
+    assert ctl.weights.tobytes() == agent.weights.tobytes()
+    assert ctl.weights.tobytes() != policy.weights.tobytes()
