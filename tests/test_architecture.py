@@ -96,3 +96,35 @@ def test_every_module_imports_alone() -> None:
         "    importlib.import_module(name)\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=300)
+
+
+def _edges() -> dict[str, set[str]]:
+    """Module -> the package's modules it imports, at the top or inside a function."""
+    names = {_name(p): p for p in _modules()}
+    edges: dict[str, set[str]] = {}
+    for me, path in names.items():
+        out = edges.setdefault(me, set())
+        for module, imported in _imports(path):
+            subs = [f"{module}.{n}" for n in imported if f"{module}.{n}" in names]
+            out.update(subs or ([module] if module in names else []))
+        out.discard(me)
+    return edges
+
+
+def test_no_import_circle_even_inside_functions() -> None:
+    edges = _edges()
+    state: dict[str, int] = {}
+
+    def visit(node: str, path: list[str]) -> None:
+        state[node] = 1
+        for nxt in sorted(edges.get(node, ())):
+            if state.get(nxt) == 1:
+                circle = [*path[path.index(nxt) :], nxt]
+                raise AssertionError("import circle: " + " -> ".join(circle))
+            if nxt not in state:
+                visit(nxt, [*path, nxt])
+        state[node] = 2
+
+    for node in sorted(edges):
+        if node not in state:
+            visit(node, [node])

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import pickle
 from pathlib import Path
 
@@ -243,7 +242,8 @@ def test_the_gif_is_streamed_to_disk_frame_by_frame(tmp_path: Path) -> None:
 
     from PIL import Image
 
-    from metawalker.sim.stickfigure import GifWriter, StickFigureRenderer, snapshot
+    from metawalker.io.gif import GifWriter
+    from metawalker.sim.stickfigure import StickFigureRenderer, snapshot
     from metawalker.sim.walker import Walker
 
     walker, renderer = Walker(), StickFigureRenderer()
@@ -256,7 +256,7 @@ def test_the_gif_is_streamed_to_disk_frame_by_frame(tmp_path: Path) -> None:
             drawn.append(np.asarray(image.convert("RGB")))
             gif.add(image)
             alive.append(weakref.ref(image))
-            assert (tmp_path / f".walk.gif.tmp-{os.getpid()}").stat().st_size > 0  # on disk as it goes
+            assert gif.tmp.parent == tmp_path and gif.tmp.stat().st_size > 0  # on disk as it goes
             del image
     assert not any(ref() is not None for ref in alive)  # no frame kept in memory
     with Image.open(tmp_path / "walk.gif") as im:
@@ -267,7 +267,7 @@ def test_the_gif_is_streamed_to_disk_frame_by_frame(tmp_path: Path) -> None:
 
 
 def test_an_interrupted_animation_leaves_no_half_file(tmp_path: Path) -> None:
-    from metawalker.sim.stickfigure import GifWriter
+    from metawalker.io.gif import GifWriter
 
     with pytest.raises(RuntimeError), GifWriter(tmp_path / "walk.gif", 25.0):
         raise RuntimeError("stopped")

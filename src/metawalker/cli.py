@@ -235,9 +235,10 @@ def _check_rates(policy: dict[str, Any], given: dict[str, Any], force: bool, com
 def cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from metawalker.io.gif import GifWriter
     from metawalker.report.stats import spread
     from metawalker.runs import make_episode
-    from metawalker.sim.stickfigure import GifWriter, StickFigureRenderer, snapshot
+    from metawalker.sim.stickfigure import StickFigureRenderer, snapshot
     from metawalker.task.episode import Episode, run_episode
     from metawalker.task.spec import TaskSpec
 

@@ -10,7 +10,6 @@ of the offending key, e.g. ``run.learner.alpha: must be in (0, 1], got 2``.
 from __future__ import annotations
 
 import dataclasses
-import math
 import types
 import typing
 from typing import Any, TypeVar
@@ -33,12 +32,6 @@ class FieldError(ValueError):
         super().__init__(f"{field}: {message}")
         self.field = field
         self.message = message
-
-
-def require_positive(field: str, value: float) -> None:
-    """Raise :class:`FieldError` unless ``value`` is a finite number > 0."""
-    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-        raise FieldError(field, f"must be > 0, got {value}")
 
 
 def _type_name(tp: Any) -> str:

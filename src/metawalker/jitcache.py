@@ -2,7 +2,7 @@
 
 Numba keys its cache on the source of the file that defines the compiled
 function only. The physics loop (``sim/kernel.py``) and the learner's compiled
-arithmetic (defined in ``learning/qlambda.py``) call plain Python functions from
+arithmetic (defined in ``learning/arithmetic.py``) call plain Python functions from
 other files (``robot/logic.py``, ``learning/tilecoding.py``); after an edit
 there, Numba would load the old machine code. :func:`drop_stale_cache` removes
 those cached compilations when a dependency's source differs from the one they

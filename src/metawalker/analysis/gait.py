@@ -232,11 +232,6 @@ def set_slope(walker: Walker, slope_rad: float) -> None:
     )
 
 
-def _slope_of(walker: Walker) -> float:
-    g = walker.model.opt.gravity
-    return math.atan2(float(g[0]), float(-g[2]))
-
-
 # --------------------------------------------------------------------------------------------
 # Geometry on a scratch copy of the data (never disturbs the running simulation)
 # --------------------------------------------------------------------------------------------

@@ -262,11 +262,6 @@ def candidate_settings(experiment: dict[str, Any]) -> tuple[int, TransferSetting
     return top, settings
 
 
-def success_of(result: dict[str, Any], name: str) -> dict[str, Any] | None:
-    """The row of condition ``name`` in an evaluation, or ``None``."""
-    return next((r for r in result["conditions"] if r["condition"] == name), None)
-
-
 __all__ = [
     "CANDIDATE_CONDITIONS",
     "DEFAULT_EPISODES",

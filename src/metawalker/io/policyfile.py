@@ -88,8 +88,6 @@ ARRAYS_BY_VERSION = {
     2: {"changed_index": np.uint32, "changed_value": np.float64, **CODER_ARRAYS},
 }
 """The arrays of each format version this module reads, with their dtypes."""
-ARRAYS = ARRAYS_BY_VERSION[FORMAT_VERSION]
-"""The arrays of the version this module writes."""
 BYTES_PER_WEIGHT = {"weights": 8, "changed_index": 4, "changed_value": 8}
 """Bytes per weight of the table's arrays: each unpacks to at most this times the table size."""
 

@@ -198,12 +198,6 @@ def folder_lock(root: str | Path, wait: bool = False) -> Iterator[None]:
         fh.close()  # releases the lock
 
 
-def holds_lock(root: str | Path) -> bool:
-    """Whether this process holds the lock of ``root``."""
-    entry = _HELD.get(str((Path(root) / LOCK).resolve()))
-    return entry is not None and entry[2] == os.getpid()
-
-
 AT_FDCWD = -100
 RENAME_EXCHANGE = 2
 

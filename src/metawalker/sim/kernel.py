@@ -59,7 +59,6 @@ from metawalker.robot import logic
 from metawalker.robot.logic import (
     KS_LOGIC_SIZE,
     KS_STANCE,
-    LC_DT,
     LC_SIZE,
     OUT_LOGIC_SIZE,
     logic_tick,
@@ -99,7 +98,6 @@ KS_SIZE = KS_LOGIC_SIZE + 2
 
 # Configuration (float64 array), fixed for a Walker except the torque and the PD: the
 # robot's logic (``LC_*`` of metawalker.robot.logic), then the simulator's.
-CFG_DT = LC_DT  # physics step (s)
 CFG_TORQUE = LC_SIZE  # motor torque applied now (N m, tendon frame)
 CFG_TOUCH_N = LC_SIZE + 1  # foot switch / fall detector force threshold (N)
 CFG_MAX_SPEED = LC_SIZE + 2  # any |qvel| above this is a blow-up (m/s or rad/s)

@@ -7,11 +7,8 @@ hip; the floor is drawn from the Walker's own terrain description.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
@@ -144,83 +141,3 @@ def snapshot(walker: Walker, renderer: StickFigureRenderer, label: str) -> Frame
     state = walker.state()
     x0, x1 = renderer.view_x_range(state.hip_xz[0])
     return Frame(state, floor_profile(walker, x0, x1), label)
-
-
-class GifWriter:
-    """A looping GIF written frame by frame: memory stays flat however long the animation.
-
-    Frames are palette images of one size and palette (what
-    :meth:`StickFigureRenderer.draw` gives). The file is written beside
-    ``path`` and renamed into place by :meth:`close`; use as a context manager.
-
-    :param path: the ``.gif`` file.
-    :param fps: frames per second.
-    """
-
-    def __init__(self, path: str | Path, fps: float) -> None:
-        from PIL import GifImagePlugin
-
-        self._plugin = GifImagePlugin
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
-        self._fh = open(self._tmp, "wb")  # noqa: SIM115 - closed in close()
-        self.duration_ms = max(20, round(1000.0 / fps))
-        self.frames = 0
-
-    def add(self, image: Image.Image) -> None:
-        """Append one frame."""
-        if self.frames == 0:
-            header, _ = self._plugin.getheader(image, None, {"loop": 0})
-            for chunk in header:
-                self._fh.write(chunk)
-            self._fh.write(b"!\xff\x0bNETSCAPE2.0\x03\x01\x00\x00\x00")  # loop forever
-        for chunk in self._plugin.getdata(image, duration=self.duration_ms, disposal=1):
-            self._fh.write(chunk)
-        self.frames += 1
-
-    def close(self) -> Path:
-        """Finish the file and put it in place."""
-        if self.frames == 0:
-            self.abort()
-            raise ValueError("no frames to write")
-        self._fh.write(b";")
-        self._fh.close()
-        mask = os.umask(0o022)
-        os.umask(mask)
-        os.chmod(self._tmp, 0o666 & ~mask)  # the mode a plain open() gives
-        os.replace(self._tmp, self.path)
-        return self.path
-
-    def abort(self) -> None:
-        """Drop the half-written file."""
-        self._fh.close()
-        self._tmp.unlink(missing_ok=True)
-
-    def __enter__(self) -> GifWriter:
-        return self
-
-    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
-
-
-def write_gif(images: Sequence[Image.Image], path: str | Path, fps: float) -> Path:
-    """Write palette images as a looping GIF at ``fps`` frames per second."""
-    if not images:
-        raise ValueError("no frames to write")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    duration_ms = max(20, round(1000.0 / fps))
-    images[0].save(
-        path,
-        save_all=True,
-        append_images=list(images[1:]),
-        duration=duration_ms,
-        loop=0,
-        optimize=False,
-        disposal=1,
-    )
-    return path

@@ -792,13 +792,6 @@ class Walker:
         """Whether the knee latch of ``side`` is engaged."""
         return bool(self.data.eq_active[self._lay[K.L_LATCH + (0 if side == "L" else 1)]])
 
-    def set_knee_latch(self, side: Side, engaged: bool) -> None:
-        """Engage or release a knee latch by hand (takes effect at the next physics step).
-
-        The robot's own logic keeps operating the latches at heel strike.
-        """
-        self.data.eq_active[self._lay[K.L_LATCH + (0 if side == "L" else 1)]] = 1 if engaged else 0
-
     def foot_switches(self) -> tuple[bool, bool]:
         """Left and right foot switch readings (contact force above threshold)."""
         s, thr, lay = self.data.sensordata, self.gait.touch_threshold_n, self._lay
