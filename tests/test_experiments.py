@@ -31,7 +31,8 @@ def _tiny(tmp_path: Path, seeds: int = 3, minutes: float = 0.2, name: str = "tin
 
 
 # --------------------------------------------------------------------------- configs
-DOCUMENTED_CONFIGS = sorted((Path(__file__).parents[1] / "docs" / "data").rglob("*.toml"))
+DOCS_DATA = Path(__file__).parents[1] / "docs" / "data"
+DOCUMENTED_CONFIGS = sorted(DOCS_DATA.rglob("*.toml"))
 
 
 @pytest.mark.parametrize("path", DOCUMENTED_CONFIGS, ids=lambda p: p.stem)
@@ -43,6 +44,46 @@ def test_the_documented_ablations_load(path: Path) -> None:
     assert learning
     if "one change against" in path.read_text().lower():
         assert len({t.config.seed for t in learning}) >= 10
+
+
+RECORDED_RUN_IDS = json.loads((Path(__file__).parent / "data" / "experiment_run_ids.json").read_text())[
+    "files"
+]
+
+
+@pytest.mark.parametrize("path", DOCUMENTED_CONFIGS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("mode", ["default", "full"])
+def test_each_documented_file_keeps_its_run_ids(path: Path, mode: str) -> None:
+    """The files under docs/data plan the very runs they planned before they listed only their
+    change (``extends``): run ids recorded from the full files, compared file by file."""
+    name = path.relative_to(DOCS_DATA).as_posix()
+    assert name in RECORDED_RUN_IDS, f"{name}: a new experiment file; record its run ids"
+    assert [t.run_id for t in tasks_for(load_experiment(path, mode))] == RECORDED_RUN_IDS[name][mode]
+
+
+def test_every_ablation_lists_only_its_change() -> None:
+    """An ablation names its baseline (``extends``) and sets no key to its baseline's value."""
+    import tomllib
+
+    from metawalker.experiments.config import TABLES
+
+    for path in DOCUMENTED_CONFIGS:
+        if path.stem.endswith("_baseline") or "extends" not in (text := path.read_text()):
+            assert path.parent.name != "ablations" or path.stem.endswith("_baseline"), path.name
+            continue
+        own = tomllib.loads(text)
+        base = load_experiment(path.parent / own["extends"])
+        inherited = {"experiment": base.experiment.__dict__, "run": base.run}
+        for table in TABLES[:2]:
+            for key, value in own.get(table, {}).items():
+                if key == "name" or key not in inherited[table]:
+                    continue
+                old = inherited[table][key]
+                old = list(old) if isinstance(old, tuple) else old
+                if isinstance(value, dict):
+                    assert any(old.get(k) != v for k, v in value.items()), f"{path.name}: {table}.{key}"
+                else:
+                    assert value != old, f"{path.name}: {table}.{key} repeats its baseline's value"
 
 
 @pytest.mark.parametrize("name", PAPER_EXPERIMENTS)
@@ -126,6 +167,63 @@ def test_config_errors_name_the_key_path(tmp_path: Path, text: str, path: str) -
     with pytest.raises(ConfigError) as info:
         load_experiment(f, "quick")
     assert str(info.value).startswith(path), str(info.value)
+
+
+def test_a_file_extends_its_baseline_with_only_its_change(tmp_path: Path) -> None:
+    (tmp_path / "base.toml").write_text(
+        '[experiment]\nname = "base"\nproblems = ["cot"]\nseeds = 10\n'
+        "[run]\ncontrol_hz = 25.0\n[run.learner]\nalpha = 0.2\ngamma = 0.99\n[quick]\nseeds = 2\n"
+    )
+    (tmp_path / "sub").mkdir()
+    child = tmp_path / "sub" / "child.toml"
+    child.write_text('extends = "../base.toml"\n[experiment]\nname = "child"\n[run.learner]\nalpha = 0.1\n')
+    loaded = load_experiment(child)
+    assert loaded.experiment.name == "child" and loaded.experiment.problems == ("cot",)
+    assert loaded.run == {"control_hz": 25.0, "learner": {"alpha": 0.1, "gamma": 0.99}}
+    assert load_experiment(child, "quick").experiment.seed_list == [0, 1]  # the base's [quick] too
+    full = tmp_path / "full.toml"
+    full.write_text(
+        '[experiment]\nname = "child"\nproblems = ["cot"]\nseeds = 10\n'
+        "[run]\ncontrol_hz = 25.0\n[run.learner]\nalpha = 0.1\ngamma = 0.99\n"
+    )
+    assert [t.run_id for t in tasks_for(loaded)] == [t.run_id for t in tasks_for(load_experiment(full))]
+
+
+@pytest.mark.parametrize(
+    ("files", "message"),
+    [
+        (
+            {"x.toml": 'extends = "nowhere.toml"\n[experiment]\nname = "x"\n'},
+            "x.toml: extends nowhere.toml: ",
+        ),
+        (
+            {"x.toml": 'extends = "b.toml"\n', "b.toml": '[experiment]\nname = "b"\n'},
+            "x.toml: experiment.name:",
+        ),
+        ({"x.toml": 'extends = 3\n[experiment]\nname = "x"\n'}, "x.toml: extends: expected the path"),
+        (
+            {
+                "x.toml": 'extends = "b.toml"\n[experiment]\nname = "x"\n',
+                "b.toml": 'extends = "x.toml"\n[experiment]\nname = "b"\n',
+            },
+            "x.toml: extends b.toml: b.toml: extends: x.toml extends b.toml again (a circle)",
+        ),
+        (
+            {
+                "x.toml": 'extends = "b.toml"\n[experiment]\nname = "x"\n',
+                "b.toml": "[experiment]\nseds = 1\n",
+            },
+            "x.toml: experiment.seds: unknown key",
+        ),
+    ],
+)
+def test_extends_errors_name_the_file(tmp_path: Path, files: dict[str, str], message: str) -> None:
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_experiment(tmp_path / "x.toml")
+    assert str(info.value).startswith(message), str(info.value)
+    assert "\n" not in str(info.value)
 
 
 def test_overrides_apply_and_are_validated(tmp_path: Path) -> None:

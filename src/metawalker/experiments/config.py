@@ -17,6 +17,11 @@ An experiment file has one ``[experiment]`` table and optional ``[run]``,
     seeds = 4
     minutes = 30.0
 
+A file may begin with ``extends = "baseline.toml"`` (relative to the file)
+and list only what it changes: its tables are merged into the baseline's key
+by key (nested tables too, lists replaced whole) and it names its own
+experiment; the runs, and their ids, are those of the file written out in full.
+
 A ``learning`` experiment whose report has a ``ranking`` section also says
 how its download candidates are chosen: ``transfer_top`` walkers per problem
 (the best on the nominal ranking; 0: no such table) are tested on
@@ -210,6 +215,77 @@ class ExperimentFile:
         return RunConfig.from_dict(self.run, f"{self.path.name}: run")
 
 
+TABLES = ("experiment", "run", "quick", "full")
+"""The tables of an experiment file (beside the ``extends`` key)."""
+MAX_EXTENDS = 8
+"""The longest chain of ``extends``."""
+
+
+def _read(path: Path) -> dict[str, Any]:
+    """One experiment file's TOML, its tables checked; ``ConfigError`` naming the file."""
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such experiment file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: a folder, not an experiment file") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path.name}: not a text file (an experiment file is UTF-8 TOML)") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path.name}: not valid TOML: {exc}") from None
+    unknown = sorted(set(data) - {*TABLES, "extends"})
+    if unknown:
+        raise ConfigError(f"{path.name}: {unknown[0]}: unknown table (known: extends, {', '.join(TABLES)})")
+    for table in ("run", "quick", "full"):
+        if table in data and not isinstance(data[table], dict):
+            kind = "a table of run settings" if table == "run" else "a table"
+            raise ConfigError(f"{path.name}: {table}: expected {kind}")
+    return data
+
+
+def _merged(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with ``over``'s keys replacing its own, tables merged key by key (lists replaced)."""
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merged(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _resolved(path: Path, chain: tuple[Path, ...]) -> dict[str, Any]:
+    """The tables of ``path`` over those of the file it ``extends`` (relative to its folder), recursively.
+
+    The extending file must name its own experiment (``experiment.name``), so
+    that an ablation never reports under its baseline's name.
+    """
+    data = _read(path)
+    extends = data.pop("extends", None)
+    if extends is None:
+        if "experiment" not in data:
+            raise ConfigError(f"{path.name}: experiment: missing table [experiment]")
+        return data
+    if not isinstance(extends, str) or not extends:
+        raise ConfigError(f"{path.name}: extends: expected the path of the file it extends, got {extends!r}")
+    own = data.get("experiment")
+    if not isinstance(own, dict) or "name" not in own:
+        raise ConfigError(
+            f"{path.name}: experiment.name: a file that extends {extends} needs a name of its own"
+        )
+    base = (path.parent / extends).resolve()
+    here = (*chain, path.resolve())
+    if base in here:
+        raise ConfigError(f"{path.name}: extends: {extends} extends {path.name} again (a circle)")
+    if len(here) > MAX_EXTENDS:
+        raise ConfigError(f"{path.name}: extends: more than {MAX_EXTENDS} files in a chain")
+    try:
+        inherited = _resolved(base, here)
+    except ConfigError as exc:
+        raise ConfigError(f"{path.name}: extends {extends}: {exc}") from None
+    return _merged(inherited, data)
+
+
 def load_experiment(
     path: str | Path, mode: str = "default", overrides: dict[str, Any] | None = None
 ) -> ExperimentFile:
@@ -222,29 +298,12 @@ def load_experiment(
     path = Path(path)
     if mode not in ("default", "quick", "full"):
         raise ValueError(f"mode must be default, quick or full, got {mode!r}")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such experiment file") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{path}: a folder, not an experiment file") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path.name}: not a text file (an experiment file is UTF-8 TOML)") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path.name}: not valid TOML: {exc}") from None
-    unknown = sorted(set(data) - {"experiment", "run", "quick", "full"})
-    if unknown:
-        raise ConfigError(f"{path.name}: {unknown[0]}: unknown table (known: experiment, run, quick, full)")
-    if "experiment" not in data:
-        raise ConfigError(f"{path.name}: experiment: missing table [experiment]")
+    data = _resolved(path, ())
     if not isinstance(data["experiment"], dict):
         raise ConfigError(
             f"{path.name}: experiment: expected a table [experiment], got {data['experiment']!r}"
         )
     exp = dict(data["experiment"])
-    for m in ("quick", "full"):
-        if m in data and not isinstance(data[m], dict):
-            raise ConfigError(f"{path.name}: {m}: expected a table")
     section = "experiment"
     if mode in data:
         exp.update(data[mode])
@@ -255,9 +314,6 @@ def load_experiment(
     if isinstance(exp.get("seeds"), list):
         exp["seeds"] = tuple(exp["seeds"])
     experiment = from_dict(Experiment, exp, f"{path.name}: {section}")
-    run = data.get("run", {})
-    if not isinstance(run, dict):
-        raise ConfigError(f"{path.name}: run: expected a table of run settings")
-    loaded = ExperimentFile(path=path, experiment=experiment, run=dict(run))
+    loaded = ExperimentFile(path=path, experiment=experiment, run=dict(data.get("run", {})))
     loaded.base_run()  # validate now, with the key path
     return loaded

@@ -58,7 +58,6 @@ _CONTINUE, _TERMINAL, _TRUNCATED, _BEGIN = (
 )
 
 
-
 @dataclass(frozen=True)
 class LearnerParams:
     """Parameters of Watkins' Q(lambda) and its exploration (the paper's values).
