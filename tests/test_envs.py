@@ -209,3 +209,19 @@ def test_bad_arguments_are_refused() -> None:
     ):
         with pytest.raises(ValueError):
             MetaEnv(**kwargs)
+
+
+def test_the_symmetric_observation_is_the_robots_state_layout() -> None:
+    """The environment's symmetric observation and its documented table are the robot logic's one
+    state layout (index, description, unit)."""
+    import re
+
+    from metawalker.envs.meta import SYMMETRIC_OBSERVATION, MetaEnv
+    from metawalker.robot.logic import STATE_LAYOUT
+
+    assert tuple((name, unit) for name, unit, _ in STATE_LAYOUT) == SYMMETRIC_OBSERVATION
+    doc = MetaEnv.__doc__.split('``observation="symmetric"``, ``Box', 1)[1]
+    rows = re.findall(r"^\s*\| (\d+) \| ([^|]+) \| ([^|]+) \|$", doc, flags=re.M)[: len(STATE_LAYOUT)]
+    assert [(int(i), d.strip(), u.strip()) for i, d, u in rows] == [
+        (i, desc, unit) for i, (_, unit, desc) in enumerate(STATE_LAYOUT)
+    ]

@@ -23,7 +23,7 @@ from metawalker.sim.link import SimLink
 from metawalker.sim.walker import InitialCondition
 from metawalker.task.episode import run_episode
 from metawalker.task.spec import Outcome
-from recorded_walks import fresh_policy
+from recorded_walks import fresh_policy, policy_with
 
 
 def _walker(policy_file: Path):
@@ -171,3 +171,61 @@ def test_bad_input_is_a_one_line_error(
     code, out, err = _cli(capsys, *argv, "--no-realtime", "--seconds", "0.1")
     assert code == 2 and out == ""
     assert len(err.strip().splitlines()) == 1 and message in err
+
+
+def _sunk_walks(policy_file: Path, control_step: int) -> tuple:
+    """The simulator's greedy walk and the runtime's through SimLink, both with the body pushed
+    5 cm into the floor before the last physics step of ``control_step``: the ends and the control
+    steps they came in (the link's counted from its ticks)."""
+    policy = load_policy(policy_file)
+    episode = make_episode(RunConfig.from_dict(policy.config), "flat")
+    walker = episode.walker
+    n, q_z = walker.n_substeps, walker.qpos_address("root_z")
+    sink_after = control_step * n - 1  # physics steps
+
+    def sink(w: object) -> None:
+        nonlocal done
+        done += 1
+        if done == sink_after:
+            walker.data.qpos[q_z] -= 0.05
+
+    done = 0
+    episode.on_physics_step = sink
+    sim = run_episode(episode, policy.greedy_controller())
+    link = SimLink(_walker(policy_file))
+    ctl = OnboardController(policy, episode_limits=True)
+    command = ctl.start(link.read(), link.stance)
+    while ctl.outcome is None:
+        if link.ticks == sink_after:
+            link.walker.data.qpos[q_z] -= 0.05
+        link.write(command)
+        readings = link.read()
+        command = ctl.on_control_tick(readings, end=Outcome.BLEW_UP) if link.fault else ctl.tick(readings)
+    return sim.outcome, walker.control_steps, ctl.outcome, -(-link.ticks // n)
+
+
+def test_the_link_reports_a_blowup_in_the_walkers_control_step(learned_policy_file: Path) -> None:
+    """A foot too deep in the floor at the end of a control step is the rulebook's blow-up for the
+    Walker and for the robot link alike, in the same control step."""
+    sim_end, sim_step, link_end, link_step = _sunk_walks(learned_policy_file, control_step=30)
+    assert sim_end is Outcome.BLEW_UP and sim_step == 30
+    assert (link_end, link_step) == (sim_end, sim_step)
+
+
+def test_the_simulator_and_the_runtime_end_alike(learned_policy_file: Path, tmp_path: Path) -> None:
+    """The same walks through the Episode (Walker) and the on-board runtime (SimLink) end with the
+    same outcome at the same tick: footsteps, a fall, the time limit and a blow-up."""
+    ends = {}
+    sim, _ = _compare_with_the_simulator(learned_policy_file, InitialCondition())
+    ends[sim.outcome] = sim
+    fall = fresh_policy(tmp_path / "fresh.npz", problem="walk", seed=3)
+    sim, _ = _compare_with_the_simulator(fall, InitialCondition(stance="R"))
+    ends[sim.outcome] = sim
+    short = policy_with(learned_policy_file, tmp_path / "short.npz", episode_timeout_s=3.0)
+    sim, _ = _compare_with_the_simulator(short, InitialCondition())
+    ends[sim.outcome] = sim
+    assert sim.time_s == pytest.approx(3.0)
+    sim_end, sim_step, link_end, link_step = _sunk_walks(learned_policy_file, control_step=12)
+    assert (link_end, link_step) == (sim_end, sim_step)
+    ends[sim_end] = sim_step
+    assert set(ends) == {Outcome.FOOTSTEPS, Outcome.FELL, Outcome.TIMED_OUT, Outcome.BLEW_UP}

@@ -66,8 +66,8 @@ def test_work_measures_charge_what_they_name() -> None:
     import numpy as np
 
     from metawalker.learning.tilecoding import STATE_NAMES
+    from metawalker.robot.logic import STANCE_THIGH_RATE, SWING_THIGH_RATE
     from metawalker.runs import RunConfig, make_episode
-    from metawalker.task.episode import STANCE_THIGH_RATE, SWING_THIGH_RATE
 
     assert (STATE_NAMES[STANCE_THIGH_RATE], STATE_NAMES[SWING_THIGH_RATE]) == (
         "stance_thigh_rate",

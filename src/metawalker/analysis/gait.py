@@ -419,7 +419,7 @@ def _strike(walker: Walker, controller: Controller, geo: _Geometry, ring: deque,
             break
         ring.append(_record(walker))
         if walker.time_s >= t_limit:
-            raise StepFailedError("timeout", walker.time_s)
+            raise StepFailedError(Outcome.TIMED_OUT.value, walker.time_s)
     landing = 1 - stance_before
     end = _record(walker)
     ticks = list(ring)

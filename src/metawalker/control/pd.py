@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from metawalker.control.base import FixedController
+from metawalker.robot.logic import STANCE_THIGH, STANCE_THIGH_RATE, SWING_THIGH, SWING_THIGH_RATE
 from metawalker.robot.params import META
 
 PD_RATE_HZ = 2000.0
@@ -88,8 +89,8 @@ class PDController(FixedController):
         When the controller runs in the physics loop the Walker ignores it.
         """
         g = self.gains
-        lead = obs[0] - obs[2]  # swing thigh's lead over the stance thigh (rad)
-        lead_rate = obs[1] - obs[3]
+        lead = obs[STANCE_THIGH] - obs[SWING_THIGH]  # swing thigh's lead over the stance thigh (rad)
+        lead_rate = obs[STANCE_THIGH_RATE] - obs[SWING_THIGH_RATE]
         tau = g.kp_nm_per_rad * (g.reference_rad - lead) - g.kd_nms_per_rad * lead_rate
         limit = self.torque_limit_nm
         return limit if tau > limit else (-limit if tau < -limit else tau)

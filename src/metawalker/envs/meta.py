@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from metawalker.robot.logic import STATE_LAYOUT
 from metawalker.robot.mjcf import SimOptions
 from metawalker.robot.terrain import Terrain, TileTerrain, parse_terrain
 from metawalker.sim.walker import PAPER_INITIAL, InitialCondition, Walker
@@ -36,14 +37,8 @@ FULL_OBSERVATION = (
     ("right_foot_switch", "0/1"),
     ("right_leg_stands", "0/1"),
 )
-SYMMETRIC_OBSERVATION = (
-    ("stance_thigh_angle", "rad"),
-    ("stance_thigh_rate", "rad/s"),
-    ("swing_thigh_angle", "rad"),
-    ("swing_thigh_rate", "rad/s"),
-    ("swing_shank_angle", "rad"),
-    ("swing_shank_rate", "rad/s"),
-)
+SYMMETRIC_OBSERVATION = tuple((name, unit) for name, unit, _ in STATE_LAYOUT)
+"""The symmetric observation: the learner's state, in the robot logic's one layout."""
 _T = TaskSpec  # the task's settings and their defaults, declared once there
 
 

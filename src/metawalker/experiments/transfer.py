@@ -38,7 +38,7 @@ from metawalker.io.files import read_json, write_json_atomic
 from metawalker.io.policyfile import Policy, load_policy
 from metawalker.task.episode import Controller
 from metawalker.task.perturbations import CONDITIONS, MIX, Perturbations, PerturbedEpisodes, condition
-from metawalker.task.spec import MAX_EPISODE_S, MAX_FOOTSTEPS, TaskSpec, require_range
+from metawalker.task.spec import MAX_EPISODE_S, MAX_FOOTSTEPS, Outcome, TaskSpec, require_range
 
 DEFAULT_EPISODES = 100
 """Episodes per perturbed condition of ``metawalker transfer``."""
@@ -173,7 +173,7 @@ def walked_all(walk: dict[str, Any]) -> bool:
     """Whether a :func:`long_walk` kept walking to its end: not ended by a fall or a failed
     simulation, and at least :data:`LONG_WALK_MIN_RATE` footsteps per second."""
     steps_needed = LONG_WALK_MIN_RATE * walk["time_s"]
-    return walk["ended_by"] in ("timeout", "floor_ended") and walk["footsteps"] >= steps_needed
+    return Outcome(walk["ended_by"]).bootstraps and walk["footsteps"] >= steps_needed
 
 
 def evaluate(

@@ -33,16 +33,7 @@ from typing import Any
 import numpy as np
 
 from metawalker.configtools import FieldError
-
-STATE_NAMES = (
-    "stance_thigh_angle",
-    "stance_thigh_rate",
-    "swing_thigh_angle",
-    "swing_thigh_rate",
-    "swing_shank_angle",
-    "swing_shank_rate",
-)
-"""The six state dimensions, in the Walker's stance/swing order (rad, rad/s)."""
+from metawalker.robot.logic import STATE_NAMES  # the state's one layout (robot.logic.STATE_LAYOUT)
 
 DEFAULT_STATE_RANGES = (
     (-0.4, 0.4),

@@ -28,6 +28,7 @@ from metawalker.io.files import read_json, write_json_atomic, write_text_atomic
 from metawalker.io.store import FolderBusyError, ResultsStore, folder_lock
 from metawalker.report import analysis, paper, plots
 from metawalker.report.stats import Interval, wilson_interval
+from metawalker.task.spec import Outcome
 
 BEST_PER_PROBLEM = 3
 
@@ -294,7 +295,7 @@ def _long_walk(row: dict[str, Any]) -> str:
     steps = f"{row['long_walk_footsteps']} footsteps"
     if row["long_walk_all"]:
         return steps
-    how = {"fall": "fell", "blowup": "simulation failed"}.get(
+    how = {Outcome.FELL.value: "fell", Outcome.BLEW_UP.value: "simulation failed"}.get(
         row.get("long_walk_ended_by"), "stopped walking"
     )
     return f"{how} after {steps}, {row['long_walk_time_s']:.1f} s"

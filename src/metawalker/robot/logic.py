@@ -76,6 +76,28 @@ OUT_WORK = 3  # motor work (J)
 OUT_STRETCHED = 4  # heel strikes not counted because of the hip-angle rule
 OUT_LOGIC_SIZE = 5
 
+# The learner's 6-D stance/swing state (float64 array, stance_swing_state): absolute angles
+# (rad) and rates (rad/s), mirrored whenever the stance leg changes. The one layout that the
+# tile coder, the PD controller, the episode's rewards and the Gymnasium environment index by.
+STANCE_THIGH = 0  # stance thigh angle (rad)
+STANCE_THIGH_RATE = 1  # its rate (rad/s)
+SWING_THIGH = 2  # swing thigh angle (rad)
+SWING_THIGH_RATE = 3  # its rate (rad/s)
+SWING_SHANK = 4  # swing shank angle (rad)
+SWING_SHANK_RATE = 5  # its rate (rad/s)
+STATE_LAYOUT = (
+    ("stance_thigh_angle", "rad", "stance thigh angle (absolute)"),
+    ("stance_thigh_rate", "rad/s", "stance thigh angular velocity"),
+    ("swing_thigh_angle", "rad", "swing thigh angle (absolute)"),
+    ("swing_thigh_rate", "rad/s", "swing thigh angular velocity"),
+    ("swing_shank_angle", "rad", "swing shank angle (absolute)"),
+    ("swing_shank_rate", "rad/s", "swing shank angular velocity"),
+)
+"""Each state dimension at its index: (name, unit, description)."""
+STATE_NAMES = tuple(name for name, _, _ in STATE_LAYOUT)
+"""The six state dimensions' names, in the layout's order."""
+STATE_SIZE = len(STATE_LAYOUT)
+
 
 @dataclass(frozen=True)
 class GaitLogic:
@@ -258,9 +280,9 @@ def stance_swing_state(
 ):
     """Write the learner's 6-D state into ``obs``: absolute angles (rad) and rates (rad/s).
 
-    ``[stance thigh angle, its rate, swing thigh angle, its rate, swing shank
-    angle, its rate]``, from the body's absolute angle and rate and the hip and
-    knee encoders; ``stance`` is 0 when the left leg stands, 1 when the right.
+    In the :data:`STATE_LAYOUT` (``STANCE_THIGH`` .. ``SWING_SHANK_RATE``), from the
+    body's absolute angle and rate and the hip and knee encoders; ``stance`` is 0
+    when the left leg stands, 1 when the right.
     """
     if stance == 0:
         st_hip, st_rate, sw_hip, sw_rate, sw_knee, sw_knee_rate = (
@@ -280,12 +302,12 @@ def stance_swing_state(
             knee_l,
             knee_rate_l,
         )
-    obs[0] = body + st_hip
-    obs[1] = body_rate + st_rate
-    obs[2] = body + sw_hip
-    obs[3] = body_rate + sw_rate
-    obs[4] = obs[2] + sw_knee
-    obs[5] = obs[3] + sw_knee_rate
+    obs[STANCE_THIGH] = body + st_hip
+    obs[STANCE_THIGH_RATE] = body_rate + st_rate
+    obs[SWING_THIGH] = body + sw_hip
+    obs[SWING_THIGH_RATE] = body_rate + sw_rate
+    obs[SWING_SHANK] = obs[SWING_THIGH] + sw_knee
+    obs[SWING_SHANK_RATE] = obs[SWING_THIGH_RATE] + sw_knee_rate
 
 
 def ankle_behind_hip(body, hip, knee, thigh_m, shank_m):

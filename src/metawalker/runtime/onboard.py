@@ -42,6 +42,7 @@ import numpy as np
 from metawalker.configtools import from_dict
 from metawalker.io.policyfile import Policy, load_policy, save_policy
 from metawalker.learning.qlambda import PLAIN, LearnerParams, QLambdaAgent
+from metawalker.robot.ends import EndRules, first_end
 from metawalker.robot.logic import (
     KS_FOOTSTEPS,
     KS_LOGIC_SIZE,
@@ -72,9 +73,6 @@ from metawalker.robot.params import META, RobotParams
 from metawalker.task.spec import Outcome
 
 Side = Literal["L", "R"]
-
-OUTCOME_ORDER = (Outcome.FELL, Outcome.BLEW_UP, Outcome.FOOTSTEPS, Outcome.TIMED_OUT, Outcome.FLOOR_ENDED)
-"""When several ends apply to one control step, the first of these wins (as in the simulator)."""
 
 
 class StepMeasures(NamedTuple):
@@ -142,8 +140,13 @@ class OnboardController:
         self.gait = gait if gait is not None else self.spec.gait()
         self.gait.validate()
         self.episode_limits = keep_learning if episode_limits is None else episode_limits
-        self._max_footsteps = self.spec.max_footsteps
-        self._timeout_s = self.spec.episode_timeout_s - 1e-9
+        self.rules = (
+            EndRules.of(self.spec.max_footsteps, self.spec.episode_timeout_s, self.control_dt_s)
+            if self.episode_limits
+            else EndRules()
+        )
+        """What ends an episode on board: the rulebook's :class:`~metawalker.robot.ends.EndRules`
+        (with ``episode_limits`` the policy's footstep and time limits, else none)."""
         self._torques = policy.coder.actions
         self._coder_args = policy.coder.kernel_args()
         n_actions, n_tilings = len(self._torques), policy.coder.n_tilings
@@ -322,13 +325,8 @@ class OnboardController:
         self.last_measures = measures
         work = -self._pw0 + float(self._ks[KS_POSITIVE_WORK]) if self._positive_work else None
         self.last_reward = reward = self.scheme.reward(measures, self.control_dt_s, work)
-        ends = [end] if end is not None else []
-        if self.episode_limits:
-            if self.footsteps >= self._max_footsteps:
-                ends.append(Outcome.FOOTSTEPS)
-            elif self._control_steps * self.control_dt_s >= self._timeout_s:
-                ends.append(Outcome.TIMED_OUT)
-        outcome = min(ends, key=OUTCOME_ORDER.index) if ends else None
+        limit = self.rules.end(False, False, self.footsteps, self._control_steps)
+        outcome = first_end(e for e in (end, limit) if e is not None)
         # A discarded end (the readings may be garbage) does without the state.
         obs = self._obs if outcome is not None and outcome.discards_last else self._state(readings)
         if self.agent is not None:
@@ -481,4 +479,4 @@ class OnboardController:
         )
 
 
-__all__ = ["OUTCOME_ORDER", "Command", "OnboardController", "StepMeasures"]
+__all__ = ["Command", "OnboardController", "StepMeasures"]

@@ -55,7 +55,8 @@ except ImportError:  # pragma: no cover - numba is a dependency; kept for robust
     numba = None
 
 from metawalker.jitcache import drop_stale_cache
-from metawalker.robot import logic
+from metawalker.robot import ends, logic
+from metawalker.robot.ends import ran_away
 from metawalker.robot.logic import (
     KS_LOGIC_SIZE,
     KS_STANCE,
@@ -174,9 +175,15 @@ if numba is not None:
     # here where the loop calls it (and the cache dropped when its source changed).
     from numba.extending import register_jitable
 
-    for _shared in (logic.logic_tick, logic.step_length, logic.ankle_behind_hip, logic.stance_swing_state):
+    for _shared in (
+        logic.logic_tick,
+        logic.step_length,
+        logic.ankle_behind_hip,
+        logic.stance_swing_state,
+        ends.ran_away,
+    ):
         register_jitable(_shared)
-    drop_stale_cache(__file__, [logic.__file__])
+    drop_stale_cache(__file__, [logic.__file__, ends.__file__])
 
 
 def _load_mj_step() -> int | None:
@@ -288,7 +295,6 @@ def _control_step(
 ):
     touch = cfg[CFG_TOUCH_N]
     pd_every = int(cfg[CFG_PD_EVERY])
-    nv = qvel.shape[0]
     q_z = lay[L_QZ]
     q_pitch, q_hip_l, q_hip_r, q_knee_l, q_knee_r = (
         lay[L_QPITCH],
@@ -322,14 +328,9 @@ def _control_step(
         prev_body, prev_hip_l, prev_hip_r = qpos[q_pitch], qpos[q_hip_l], qpos[q_hip_r]
         prev_knee_l, prev_knee_r = qpos[q_knee_l], qpos[q_knee_r]
         _mj_step(step_fn, model_ptr, data_ptr)
-        # Numerical blow-up: non-finite or runaway velocities.
-        for j in range(nv):
-            v = qvel[j]
-            if not (abs(v) < cfg[CFG_MAX_SPEED]):
-                status = _BLEW_UP
-        if not (abs(qpos[q_z]) < 10.0):
+        # Numerical blow-up (the rulebook's): non-finite or runaway velocities, the body far off.
+        if ran_away(qvel, qpos[q_z], cfg[CFG_MAX_SPEED]):
             status = _BLEW_UP
-        if status != _RUNNING:
             break
         # What the robot's hardware reads: foot switches, fall detectors, encoders.
         fallen = False

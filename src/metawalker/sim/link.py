@@ -22,6 +22,12 @@ zero torque with both knees latched), and Gaussian sensor noise (seeded) on the
 encoder angles (rad) and rates (rad/s). Foot switches, fall detectors and the
 hip's position are given exactly. With neither, the runtime driven through this
 link walks exactly as the simulator's greedy run (``tests/test_simlink.py``).
+
+Blow-ups are the rulebook's (:mod:`metawalker.robot.ends`), checked as the
+Walker checks them: runaway or non-finite velocities, the body far off and
+the clock jumping after every tick, a foot too deep in the floor at the end of
+every control step of the walker's rate. So the link reports a blow-up
+(:attr:`SimLink.fault`) in the control step where the Walker's own run does.
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ from collections import deque
 import mujoco
 import numpy as np
 
+from metawalker.robot.ends import clock_jumped, ran_away
 from metawalker.robot.logic import Command, Readings
 from metawalker.sim.walker import PAPER_INITIAL, InitialCondition, Walker
 
@@ -93,6 +100,8 @@ class SimLink:
         self._q_z = walker.qpos_address("root_z")
         self._limit = float(walker.torque_limit_nm)
         self._step_args = (walker.model, d)
+        self._ticks_per_control = walker.n_substeps  # a foot too deep is checked at their end
+        self._dt = float(walker.physics.physics_dt_s)
         self.ticks = 0
         """Hardware ticks (physics steps) since the last :meth:`restart`."""
         self.fault: str | None = None
@@ -148,14 +157,13 @@ class SimLink:
         self._ctrl[0] = limit if tau > limit else (-limit if tau < -limit else tau)
         eq[self._latch[0]] = 1 if left else 0
         eq[self._latch[1]] = 1 if right else 0
-        d = self._step_args[1]
-        t0 = d.time
         mujoco.mj_step(*self._step_args)
         self.ticks += 1
-        # The simulator's blow-up checks: runaway or non-finite velocities, the body far
-        # off, and the clock going back (MuJoCo resets the data on a bad acceleration).
-        if not (
-            np.abs(self._qvel).max() < self._max_speed and abs(self._qpos[self._q_z]) < 10.0 and d.time > t0
+        dt = self._dt
+        if (
+            ran_away(self._qvel, self._qpos[self._q_z], self._max_speed)
+            or clock_jumped(self._step_args[1].time, self.ticks * dt, 0.5 * dt)
+            or (self.ticks % self._ticks_per_control == 0 and self.walker.too_deep())
         ):
             self.fault = "blew up"
 

@@ -32,6 +32,7 @@ import mujoco
 import numpy as np
 
 from metawalker.robot import logic as L  # noqa: N812 - the logic's layout constants read as L.KS_STANCE
+from metawalker.robot.ends import MAX_PENETRATION_M, clock_jumped, too_deep
 from metawalker.robot.logic import DEFAULT_CONTROL_HZ, GaitLogic, Readings, steps_per_control
 from metawalker.robot.mjcf import TILE_HALF_DEPTH_M, SimOptions, build_mjcf, ramp_box_pose
 from metawalker.robot.params import GRAVITY_MPS2, META, RobotParams
@@ -40,9 +41,6 @@ from metawalker.sim import kernel as K  # noqa: N812 - the kernel layout constan
 from metawalker.sim.kernel import SimStatus
 
 Side = Literal["L", "R"]
-
-MAX_PENETRATION_M = 0.03
-"""A foot deeper than this in the floor is a numerical blow-up (m)."""
 
 _RUNNING, _BLEW_UP = int(SimStatus.RUNNING), int(SimStatus.BLEW_UP)
 _STATUS_OF_CODE = {int(status): status for status in SimStatus}
@@ -323,6 +321,19 @@ class Walker:
         # Below this lowest sphere point (m) a contact could be a blow-up's penetration; the
         # 1 um keeps the exact check on for contacts MuJoCo rounds differently from the bound.
         self._deep_below_m = self.floor_top_m - MAX_PENETRATION_M + 1e-6
+
+    def too_deep(self, lowest_m: float | None = None) -> bool:
+        """Whether a contact is deeper in the floor than the rulebook allows now
+        (:func:`metawalker.robot.ends.too_deep`): a blow-up when checked at the end of a
+        control step.
+
+        MuJoCo's contact list (costly to read from Python) is read only when a
+        floor-touching sphere's lowest point, ``lowest_m`` (m; default: computed
+        now), lies deep enough for it.
+        """
+        if lowest_m is None:
+            lowest_m = float(K.lowest_point_m(self.data.geom_xpos, self._lay, self._cfg))
+        return not lowest_m >= self._deep_below_m and too_deep(K.deepest_contact_m(self.data.contact.dist))
 
     @property
     def floor_top_m(self) -> float:
@@ -635,13 +646,8 @@ class Walker:
         self._steps += 1
         out = self._out.tolist()  # Python floats, in one call
         if status == _RUNNING and (
-            # MuJoCo resets the data on a bad acceleration; the clock jumping back shows it.
-            abs(d.time - self._steps * self.control_dt_s) > self._half_control_dt_s
-            # A foot deep in the floor; MuJoCo's contact list is read only when one could be.
-            or (
-                not out[K.OUT_LOWEST] >= self._deep_below_m
-                and K.deepest_contact_m(d.contact.dist) < -MAX_PENETRATION_M
-            )
+            clock_jumped(d.time, self._steps * self.control_dt_s, self._half_control_dt_s)
+            or self.too_deep(out[K.OUT_LOWEST])
         ):
             status = _BLEW_UP
         self._status = _STATUS_OF_CODE[status]

@@ -8,10 +8,12 @@ it. Meta's PD evaluation, the learner's learning and test runs, the Gymnasium
 environment and the deep RL test episodes all go through here, so they agree
 on every end and every reward.
 
-The end rules, checked after every control step in this order: the robot fell
-(``FELL``), the numbers failed (``BLEW_UP``), the footstep limit was reached
-(``FOOTSTEPS``), the time limit was reached (``TIMED_OUT``), the hip is within
-:data:`FLOOR_END_MARGIN_M` of the end of a finite floor (``FLOOR_ENDED``).
+What ends an episode is the rulebook's (:mod:`metawalker.robot.ends`,
+:class:`EndRules`), checked after every control step in this order: the robot
+fell (``FELL``), the numbers failed (``BLEW_UP``), the footstep limit was
+reached (``FOOTSTEPS``), the time limit was reached (``TIMED_OUT``), the hip is
+within ``FLOOR_END_MARGIN_M`` of the end of a finite floor (``FLOOR_ENDED``).
+The on-board runtime asks the same rulebook.
 """
 
 from __future__ import annotations
@@ -23,13 +25,12 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from metawalker.robot.ends import EndRules
+from metawalker.robot.logic import STANCE_THIGH_RATE, SWING_THIGH_RATE
 from metawalker.sim.kernel import SimStatus
 from metawalker.sim.walker import PAPER_INITIAL, InitialCondition, PDLaw, StepResult, Walker
 from metawalker.task.rewards import RewardScheme
-from metawalker.task.spec import FLOOR_END_MARGIN_M, EpisodeSpec, Outcome
-
-STANCE_THIGH_RATE, SWING_THIGH_RATE = 1, 3
-"""Where the thigh rates sit in the Walker's stance/swing state (rad/s)."""
+from metawalker.task.spec import EpisodeSpec, Outcome
 
 
 class Controller(Protocol):
@@ -114,16 +115,6 @@ class EpisodeSummary:
         }
 
 
-def _first_step_at(time_s: float, dt_s: float) -> int:
-    """The first control step count ``k`` with ``k * dt_s >= time_s`` (in floating point)."""
-    k = max(0, math.floor(time_s / dt_s))
-    while k * dt_s < time_s:
-        k += 1
-    while k > 0 and (k - 1) * dt_s >= time_s:
-        k -= 1
-    return k
-
-
 def _finite_or_none(x: float) -> float | None:
     return None if math.isinf(x) else x
 
@@ -167,10 +158,10 @@ class Episode:
         measure = "motor" if scheme is None or scheme.per_joule == 0.0 else scheme.work_measure
         self._positive_work = measure == "positive"
         self._decision_work = measure == "decision"
-        self._timeout_steps = _first_step_at(spec.episode_timeout_s - 1e-9, walker.control_dt_s)
-        self._max_footsteps = spec.max_footsteps
-        self._floor_end_x = walker.floor_end_x_m - FLOOR_END_MARGIN_M
-        self._floor_ends = math.isfinite(self._floor_end_x)
+        self.rules = EndRules.of(
+            spec.max_footsteps, spec.episode_timeout_s, walker.control_dt_s, walker.floor_end_x_m
+        )
+        """What ends this task's episodes (the rulebook's :class:`EndRules`, on the walker's floor)."""
         self._dt = walker.control_dt_s
 
     @property
@@ -183,8 +174,7 @@ class Episode:
         self.step_lengths = []
         self.last = None
         self.outcome = None
-        self._floor_end_x = self.walker.floor_end_x_m - FLOOR_END_MARGIN_M
-        self._floor_ends = math.isfinite(self._floor_end_x)
+        self.rules = self.rules.on_floor(self.walker.floor_end_x_m)  # a new floor may end elsewhere
         return self.walker.reset(initial)
 
     def step(self, torque_nm: float, symmetric: bool = True) -> tuple[float, Outcome | None]:
@@ -217,19 +207,9 @@ class Episode:
             self.step_lengths.append(result.step_length_m / result.footsteps)
         reward = 0.0 if self._reward is None else self._reward(result, self._dt, work)
         status = result.status
-        if status == SimStatus.FELL:
-            outcome: Outcome | None = Outcome.FELL
-        elif status == SimStatus.BLEW_UP:
-            outcome = Outcome.BLEW_UP
-        elif w.footsteps >= self._max_footsteps:
-            outcome = Outcome.FOOTSTEPS
-        elif w.control_steps >= self._timeout_steps:
-            outcome = Outcome.TIMED_OUT
-        elif self._floor_ends and w.hip_x_m >= self._floor_end_x:
-            outcome = Outcome.FLOOR_ENDED
-        else:
-            outcome = None
-        self.outcome = outcome
+        self.outcome = outcome = self.rules.end(
+            status == SimStatus.FELL, status == SimStatus.BLEW_UP, w.footsteps, w.control_steps, w.hip_x_m
+        )
         return reward, outcome
 
     def summary(self, ret: float = 0.0) -> EpisodeSummary:

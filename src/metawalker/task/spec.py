@@ -1,4 +1,5 @@
-"""The settings of an episode, declared once, and the outcomes that end one.
+"""The settings of an episode, declared once (the outcomes that end one are the rulebook's,
+:mod:`metawalker.robot.ends`, re-exported here).
 
 Every run setting that the learner, the Gymnasium environment and the command
 line share is a field of :class:`EpisodeSpec` or :class:`TaskSpec`, declared
@@ -12,12 +13,13 @@ new setting is added here, and a test checks that every place derives from it.
 from __future__ import annotations
 
 import dataclasses
-import enum
 import math
 from dataclasses import dataclass
 from typing import Any
 
 from metawalker.configtools import FieldError
+from metawalker.robot.ends import FLOOR_END_MARGIN_M as FLOOR_END_MARGIN_M  # the rulebook's
+from metawalker.robot.ends import Outcome as Outcome
 from metawalker.robot.logic import DEFAULT_CONTROL_HZ, GaitLogic, steps_per_control
 from metawalker.robot.mjcf import SimOptions
 from metawalker.robot.params import META
@@ -59,36 +61,6 @@ def require_terrain(field: str, spec: str) -> None:
         raise FieldError(field, str(exc)) from None
 
 
-class Outcome(enum.Enum):
-    """What ended an episode; the value is the name written in results files."""
-
-    FOOTSTEPS = "footsteps"
-    """The footstep limit was reached (the paper's 16): the task is done."""
-    FELL = "fall"
-    """The head, the hip or a knee touched the floor."""
-    BLEW_UP = "blowup"
-    """The simulation's numbers failed (non-finite or runaway state)."""
-    TIMED_OUT = "timeout"
-    """The time limit was reached (the robot may be standing still)."""
-    FLOOR_ENDED = "floor_ended"
-    """The robot reached the end of a finite floor."""
-
-    @property
-    def terminal(self) -> bool:
-        """The last state is absorbing: its value is 0 (``terminated`` in Gymnasium)."""
-        return self in (Outcome.FOOTSTEPS, Outcome.FELL)
-
-    @property
-    def bootstraps(self) -> bool:
-        """The episode was cut short: the last transition's target bootstraps from the next state."""
-        return self in (Outcome.TIMED_OUT, Outcome.FLOOR_ENDED)
-
-    @property
-    def discards_last(self) -> bool:
-        """The last transition is not learned from (its state is not physics)."""
-        return self is Outcome.BLEW_UP
-
-
 MIN_CONTROL_HZ = 1.0
 """The slowest control rate (Hz): one decision a second is already far below a step (~2 Hz)."""
 MAX_EPISODE_S = 86_400.0
@@ -126,11 +98,6 @@ def require_range(
     if not ok:
         u = f" {unit}" if unit else ""
         raise FieldError(field, f"must be in {'(' if low_open else '['}{low:g}, {high:g}]{u}, got {value!r}")
-
-
-FLOOR_END_MARGIN_M = 0.5
-"""An episode ends with ``FLOOR_ENDED`` once the hip is this close to the floor's end (m):
-about the reach of the swing foot ahead of the hip."""
 
 
 @dataclass(frozen=True)
