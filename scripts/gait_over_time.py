@@ -23,7 +23,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from metawalker.report.analysis import FULL_FOOTSTEPS, load_runs, manifest_experiments, window_performance
+from metawalker.report.analysis import load_runs, manifest_experiments, window_performance
 from metawalker.report.stats import bootstrap_interval
 
 MEASURES = (
@@ -49,8 +49,8 @@ def window_pairs(runs: list, windows: list[tuple[float, float]]) -> dict[int, tu
     (``window_performance``) of the runs that walk in both windows."""
     out = {}
     for run in runs:
-        walk = [r for r in run.curve if r["footsteps"] >= FULL_FOOTSTEPS]
-        a, b = (window_performance(walk, lo, hi) for lo, hi in windows)
+        walk = [r for r in run.curve if r["footsteps"] >= run.max_footsteps]
+        a, b = (window_performance(walk, lo, hi, run.max_footsteps) for lo, hi in windows)
         if a["speed"] is not None and b["speed"] is not None:
             out[run.seed] = (a, b)
     return out

@@ -360,6 +360,30 @@ def _run(
     )
 
 
+def test_walking_follows_each_runs_own_footstep_limit(tmp_path: Path) -> None:
+    """A 64-footstep run walks at 64 footsteps, not at the paper's 16: its converged verdict, its
+    learned gait, its windows over learning time, its walking-only curves and its plots."""
+    tests = [(0.0, 1, 0.1, None), (30.0, 16, 0.50, 0.10), (50.0, 64, 0.55, 0.09), (60.0, 16, 0.60, 0.08)]
+    short = _run("speed", 0, 30.0, tests)
+    long = _run("speed", 1, 50.0, tests)
+    long.task["config"]["max_footsteps"] = 64
+    assert (short.max_footsteps, long.max_footsteps) == (16, 64)
+    assert analysis.converged(short) and not analysis.converged(long)  # its final test: 16 of 64
+    assert [r["footsteps"] for r in analysis.steady_tests(short)] == [64, 16]
+    assert [r["footsteps"] for r in analysis.steady_tests(long)] == [64]
+    assert analysis.gait_measures(long)["speed"] == pytest.approx(0.55)
+    assert analysis.table2_row([short, long])["converged"] == 1
+    grid = np.array([55.0, 65.0])
+    assert np.isnan(analysis.resample(long, grid, "hip_speed_mps", walking_only=True)[1])
+    assert analysis.resample(short, grid, "hip_speed_mps", walking_only=True)[1] == 0.60
+    windows = {r.run_id: analysis.convergence(r)["quarters"][3] for r in (short, long)}
+    assert windows[short.run_id]["walking_fraction"] == 1.0 and windows[long.run_id]["walking_fraction"] == 0.5
+    from metawalker.report import plots
+
+    plots.convergence_plot([short, long], tmp_path / "c.png")  # the axis reaches 64
+    assert (tmp_path / "c.png").stat().st_size > 0
+
+
 def test_table2_and_learning_speed_from_hand_made_runs() -> None:
     runs = [
         # Walks from 10 min; last quarter of 0..40 min = tests at >= 30 min: 0.50 / 0.52 m/s.

@@ -3,12 +3,15 @@ robustness, adaptivity and convergence. Pure functions of loaded run data.
 
 Definitions *[choice]* (documented in ``docs/experiments.md``):
 
-* A run has **converged** when its final test run walks the full 16 footsteps.
+* A test run **walks** when it reaches its run's own footstep limit
+  (``max_footsteps`` of the run's config: the paper's 16 unless the run set
+  another, e.g. 64), whatever ended it; :attr:`Run.max_footsteps`.
+* A run has **converged** when its final test run walks.
 * A converged run's **speed** and **cost of transport** are the means over its
   walking test runs in the last quarter of its learning time (the learned gait,
   not one lucky test run).
 * **Learning speed** is ``first_walk_minutes``: learning time at the first test
-  run with 16 footsteps; a run that never walks is a failure.
+  run that walks; a run that never walks is a failure.
 * A controller **copes** with a floor height when it walks 16 footsteps on at
   least half of the evaluation floors.
 * The **download candidates** of a problem are its best ``transfer_top``
@@ -37,8 +40,10 @@ from metawalker.report.stats import (
     two_way_bootstrap_interval,
     wilson_interval,
 )
+from metawalker.task.spec import EpisodeSpec
 
-FULL_FOOTSTEPS = 16
+DEFAULT_MAX_FOOTSTEPS = EpisodeSpec.max_footsteps
+"""The footstep limit of a run whose config does not name one (the paper's 16)."""
 STEADY_FRACTION = 0.25
 COPES_RATE = 0.5
 
@@ -73,6 +78,11 @@ class Run:
     def seed(self) -> int:
         """Seed."""
         return int(self.config["seed"])
+
+    @property
+    def max_footsteps(self) -> int:
+        """The run's own footstep limit: a test run that reaches it walks."""
+        return int(self.config.get("max_footsteps", DEFAULT_MAX_FOOTSTEPS))
 
 
 def _num(x: str) -> float | None:
@@ -168,8 +178,8 @@ def _ci(interval: Interval | None) -> list[float] | None:
 
 # --------------------------------------------------------------------------- per run
 def converged(run: Run) -> bool:
-    """The final test run walked the full 16 footsteps."""
-    return bool(run.curve) and run.curve[-1]["footsteps"] >= FULL_FOOTSTEPS
+    """The final test run walked: it reached the run's footstep limit."""
+    return bool(run.curve) and run.curve[-1]["footsteps"] >= run.max_footsteps
 
 
 def steady_tests(run: Run) -> list[dict[str, Any]]:
@@ -179,7 +189,8 @@ def steady_tests(run: Run) -> list[dict[str, Any]]:
     end = run.curve[-1]["learning_time_min"]
     start = run.curve[0]["learning_time_min"]
     cut = end - STEADY_FRACTION * (end - start)
-    return [r for r in run.curve if r["learning_time_min"] >= cut and r["footsteps"] >= FULL_FOOTSTEPS]
+    full = run.max_footsteps
+    return [r for r in run.curve if r["learning_time_min"] >= cut and r["footsteps"] >= full]
 
 
 def gait_measures(run: Run) -> dict[str, float | None]:
@@ -364,7 +375,7 @@ def resample(run: Run, grid: np.ndarray, key: str, walking_only: bool = False) -
     vals = []
     for r in run.curve:
         v = r[key]
-        if v is None or (walking_only and r["footsteps"] < FULL_FOOTSTEPS):
+        if v is None or (walking_only and r["footsteps"] < run.max_footsteps):
             v = np.nan
         vals.append(float(v))
     idx = np.searchsorted(times, grid, side="right") - 1
@@ -531,7 +542,7 @@ def adaptivity(run: Run, change_min: float, window_min: float = 5.0) -> dict[str
         "before_return": level_ret,
         "after_min_footsteps": min(r["footsteps"] for r in early),
         "after_min_return": min(r["return"] for r in early),
-        "walked_before": level >= FULL_FOOTSTEPS - 1e-9,
+        "walked_before": level >= run.max_footsteps - 1e-9,
     }
     if out["after_min_footsteps"] >= level - 1e-9:
         out["recovery_min"] = 0.0  # no drop
@@ -551,10 +562,13 @@ DRIFT_TOLERANCE = 0.02
 """A long run shows no drift when its last quarter is within 2 % of its 1 h speed and CoT."""
 
 
-def window_performance(curve: list[dict], lo: float, hi: float) -> dict[str, Any]:
-    """Test-run performance between ``lo`` and ``hi`` minutes of learning (inclusive)."""
+def window_performance(
+    curve: list[dict], lo: float, hi: float, max_footsteps: int = DEFAULT_MAX_FOOTSTEPS
+) -> dict[str, Any]:
+    """Test-run performance between ``lo`` and ``hi`` minutes of learning (inclusive); a test
+    run walks when it reaches ``max_footsteps`` (its run's :attr:`Run.max_footsteps`)."""
     rows = [r for r in curve if lo <= r["learning_time_min"] <= hi]
-    walk = [r for r in rows if r["footsteps"] >= FULL_FOOTSTEPS]
+    walk = [r for r in rows if r["footsteps"] >= max_footsteps]
     cots = [r["cost_of_transport"] for r in walk if r["cost_of_transport"] is not None]
     timed = [r for r in walk if r.get("test_time_s") is not None]
     steps = [r["hip_speed_mps"] * r["test_time_s"] / r["footsteps"] for r in timed]
@@ -586,7 +600,8 @@ def convergence(run: Run) -> dict[str, Any]:
     if not run.curve:
         return {"run_id": run.run_id, "quarters": []}
     end = run.curve[-1]["learning_time_min"]
-    quarters = [window_performance(run.curve, end * k / 4, end * (k + 1) / 4) for k in range(4)]
+    full = run.max_footsteps
+    quarters = [window_performance(run.curve, end * k / 4, end * (k + 1) / 4, full) for k in range(4)]
     out: dict[str, Any] = {
         "run_id": run.run_id,
         "problem": run.problem,
@@ -594,7 +609,7 @@ def convergence(run: Run) -> dict[str, Any]:
         "quarters": quarters,
     }
     if end >= 4 * ONE_HOUR_WINDOW_MIN[1]:
-        hour = window_performance(run.curve, *ONE_HOUR_WINDOW_MIN)
+        hour = window_performance(run.curve, *ONE_HOUR_WINDOW_MIN, full)
         last = quarters[-1]
         speed, cot = _change(last["speed"], hour["speed"]), _change(last["cot"], hour["cot"])
         out["one_hour"] = hour

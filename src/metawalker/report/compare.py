@@ -28,7 +28,7 @@ def compare_table(runs: list[analysis.Run]) -> list[dict[str, Any]]:
             r.summary["first_walk_minutes"] for r in group if r.summary["first_walk_minutes"] is not None
         ]
         finals = [r.summary["final"] for r in group]
-        walking = [f for f in finals if f["footsteps"] >= analysis.FULL_FOOTSTEPS]
+        walking = [r.summary["final"] for r in group if r.summary["final"]["footsteps"] >= r.max_footsteps]
         cots = [f["cost_of_transport"] for f in walking if f["cost_of_transport"] is not None]
         walls = [r.task.get("wall_time_s") or r.summary.get("wall_time_s") or 0.0 for r in group]
         rows.append(

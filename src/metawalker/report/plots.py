@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from metawalker.report.analysis import FULL_FOOTSTEPS, Run, mean_curve
+from metawalker.report.analysis import DEFAULT_MAX_FOOTSTEPS, Run, mean_curve
 from metawalker.report.paper import PROBLEM_TITLES
 
 COLORS = {"walk": "#555555", "cot": "#2a7ab0", "speed": "#d9622b", "speed_cot": "#3c9a4a"}
@@ -28,6 +29,14 @@ def _save(fig: plt.Figure, path: Path) -> Path:
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
+
+
+def _footstep_axis(ax: plt.Axes, runs: Iterable[Run], ticks: bool = False) -> None:
+    """Footsteps from 0 to the largest footstep limit of ``runs`` (each run's own ``max_footsteps``)."""
+    top = max((r.max_footsteps for r in runs), default=DEFAULT_MAX_FOOTSTEPS)
+    ax.set_ylim(0, top + 0.5)
+    if ticks:
+        ax.set_yticks(range(0, top + 1, max(2, top // 8)))
 
 
 def learning_curves(
@@ -54,8 +63,7 @@ def learning_curves(
         if paper_lines and problem in paper_lines:
             ax.axhline(paper_lines[problem], color=color, ls=":", lw=1.2)
     if key == "footsteps":
-        ax.set_ylim(0, FULL_FOOTSTEPS + 0.5)
-        ax.set_yticks(range(0, FULL_FOOTSTEPS + 1, 2))
+        _footstep_axis(ax, (r for runs in groups.values() for r in runs), ticks=True)
     ax.set_xlabel("learning time (simulated minutes)")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
@@ -133,7 +141,7 @@ def ramp_plot(groups: dict[float, list[Run]], change_min: float, path: Path) -> 
     for ax in axes:
         ax.axvline(change_min, color="k", ls="--", lw=1)
         ax.grid(alpha=0.3)
-    axes[0].set_ylim(0, FULL_FOOTSTEPS + 0.5)
+    _footstep_axis(axes[0], (r for runs in groups.values() for r in runs))
     axes[0].set_ylabel("test-run footsteps")
     axes[1].set_ylabel("test-run return")
     axes[1].set_xlabel("learning time (simulated minutes); dashed: the ramp appears")
@@ -156,7 +164,7 @@ def convergence_plot(runs: list[Run], path: Path) -> Path:
             n = seeds[r.problem]
             label = PROBLEM_TITLES.get(r.problem, r.problem) + (f" ({n} seeds)" if n > 1 else "")
         fs = np.array([row["footsteps"] for row in r.curve], dtype=float)
-        walking = fs >= FULL_FOOTSTEPS
+        walking = fs >= r.max_footsteps
         speed = np.where(walking, [row["hip_speed_mps"] for row in r.curve], np.nan)
         cot = np.array(
             [np.nan if row["cost_of_transport"] is None else row["cost_of_transport"] for row in r.curve]
@@ -167,7 +175,7 @@ def convergence_plot(runs: list[Run], path: Path) -> Path:
         axes[1].plot(t, speed, ".", ms=2, color=color, alpha=0.6)
         axes[2].plot(t, cot, ".", ms=2, color=color, alpha=0.6)
     axes[0].set_ylabel("footsteps")
-    axes[0].set_ylim(0, FULL_FOOTSTEPS + 0.5)
+    _footstep_axis(axes[0], runs)
     axes[1].set_ylabel("hip speed (m/s)")
     axes[2].set_ylabel("cost of transport")
     axes[2].set_xlabel("learning time (simulated hours); speed and CoT of 16-footstep test runs")
@@ -199,7 +207,7 @@ def compare_plot(groups: dict[str, list[Run]], path: Path) -> Path:
             grid, c["mean"], styles.get(algo, "-"), color=color, lw=2, label=f"{label} ({len(runs)} seeds)"
         )
         ax.fill_between(grid, c["q1"], c["q3"], color=color, alpha=0.08, lw=0)
-    ax.set_ylim(0, FULL_FOOTSTEPS + 0.5)
+    _footstep_axis(ax, (r for runs in groups.values() for r in runs))
     ax.set_xlabel("learning time (simulated minutes)")
     ax.set_ylabel("test-run footsteps")
     ax.set_title("Q(lambda) (solid), PPO (dashed), SAC (dotted)")
