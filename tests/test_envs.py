@@ -225,3 +225,19 @@ def test_the_symmetric_observation_is_the_robots_state_layout() -> None:
     assert [(int(i), d.strip(), u.strip()) for i, d, u in rows] == [
         (i, desc, unit) for i, (_, unit, desc) in enumerate(STATE_LAYOUT)
     ]
+
+
+def test_v1_ids_are_todays_model_and_v0_is_refused_as_deprecated() -> None:
+    """Gymnasium's version history: the ids moved to v1 with the physics and reward changes; a v0
+    id names its successor."""
+    from gymnasium.error import DeprecatedEnv
+
+    from metawalker.envs.meta import MetaEnv
+
+    assert (ENV_ID, DISCRETE_ENV_ID) == ("metawalker/Meta-v1", "metawalker/MetaDiscrete-v1")
+    for old, new in (("metawalker/Meta-v0", ENV_ID), ("metawalker/MetaDiscrete-v0", DISCRETE_ENV_ID)):
+        with pytest.raises(DeprecatedEnv, match=new.replace("/", ".")):
+            gym.make(old)
+    env = gym.make(ENV_ID).unwrapped
+    assert env.walker.physics.physics_dt_s == 0.0005 and env.task.work_measure == "positive"
+    assert "1 ms steps" not in MetaEnv.__doc__ and "## Version History" in MetaEnv.__doc__

@@ -377,7 +377,8 @@ def test_walking_follows_each_runs_own_footstep_limit(tmp_path: Path) -> None:
     assert np.isnan(analysis.resample(long, grid, "hip_speed_mps", walking_only=True)[1])
     assert analysis.resample(short, grid, "hip_speed_mps", walking_only=True)[1] == 0.60
     windows = {r.run_id: analysis.convergence(r)["quarters"][3] for r in (short, long)}
-    assert windows[short.run_id]["walking_fraction"] == 1.0 and windows[long.run_id]["walking_fraction"] == 0.5
+    assert windows[short.run_id]["walking_fraction"] == 1.0
+    assert windows[long.run_id]["walking_fraction"] == 0.5
     from metawalker.report import plots
 
     plots.convergence_plot([short, long], tmp_path / "c.png")  # the axis reaches 64

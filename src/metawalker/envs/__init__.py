@@ -1,15 +1,19 @@
 """Meta as a Gymnasium environment (registered when ``metawalker`` is imported).
 
-``gymnasium.make("metawalker/Meta-v0")`` (continuous hip torque) and
-``gymnasium.make("metawalker/MetaDiscrete-v0")`` (the paper's 60 torques).
+``gymnasium.make("metawalker/Meta-v1")`` (continuous hip torque) and
+``gymnasium.make("metawalker/MetaDiscrete-v1")`` (the paper's 60 torques), on
+today's physics and rewards. The v0 ids, the former model's (a 1 ms physics
+step, a 10 ms contact, all motor work charged), are no longer registered:
+Gymnasium refuses them as deprecated and names v1 (see ``MetaEnv``'s version
+history).
 """
 
 from __future__ import annotations
 
 import gymnasium as gym
 
-ENV_ID = "metawalker/Meta-v0"
-DISCRETE_ENV_ID = "metawalker/MetaDiscrete-v0"
+ENV_ID = "metawalker/Meta-v1"
+DISCRETE_ENV_ID = "metawalker/MetaDiscrete-v1"
 
 
 def register_envs() -> None:

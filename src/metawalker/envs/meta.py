@@ -1,4 +1,4 @@
-"""Meta as a Gymnasium environment: ``gymnasium.make("metawalker/Meta-v0")``."""
+"""Meta as a Gymnasium environment: ``gymnasium.make("metawalker/Meta-v1")``."""
 
 from __future__ import annotations
 
@@ -46,8 +46,9 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
     """Meta, the planar 7-link passive dynamic walker of Schuitema et al. (2005), with one hip motor.
 
     The robot walks on a floor (flat, random tiles or a ramp) under a hip torque
-    chosen once per control step; the physics (MuJoCo, 1 ms steps) and the
-    robot's own logic (foot switches, knee latches, heel-strike detection) run in
+    chosen once per control step (``control_hz``, 25 Hz by default); the physics
+    (MuJoCo, ``physics_dt_s`` steps, 0.5 ms by default: 80 per control step) and
+    the robot's own logic (foot switches, knee latches, heel-strike detection) run in
     between. The reward is one of the paper's optimization problems, computed by
     the same trainer as metawalker's Q(lambda) learner. See ``docs/model.md``
     for the model and ``docs/learner.md`` for the reward schemes.
@@ -60,7 +61,7 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
     to the left); with ``observation="symmetric"`` it is the torque on the swing
     leg relative to the stance leg (positive swings the swing leg forward), and
     the environment negates it on the motor when the right leg stands, as the
-    paper's learner does. With ``n_discrete=60`` (``metawalker/MetaDiscrete-v0``)
+    paper's learner does. With ``n_discrete=60`` (``metawalker/MetaDiscrete-v1``)
     the action space is ``Discrete(60)``: the paper's 60 torques evenly spaced
     over [-8, 8] N m.
 
@@ -114,7 +115,8 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
 
     with ``footstep`` = +10 per counted footstep (walk) or +200/+150/+350 per
     metre of footstep length (cot/speed/speed_cot), ``work`` = -8.3 per joule of
-    motor work (cot, speed_cot), ``time`` = -56 per second (speed, speed_cot),
+    positive motor work by default (cot, speed_cot; ``work_measure``), ``time`` =
+    -56 per second (speed, speed_cot),
     ``backward`` = -333 per second in which the hip moves backward (all). The
     parts are in ``info["reward_footstep"]``, ``info["reward_work"]``,
     ``info["reward_time"]`` and ``info["reward_backward"]``; they sum to the reward.
@@ -142,7 +144,7 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Arguments
 
-    ``gymnasium.make("metawalker/Meta-v0", problem="cot", terrain="tiles:1",
+    ``gymnasium.make("metawalker/Meta-v1", problem="cot", terrain="tiles:1",
     control_hz=25.0, observation="symmetric")``
 
     The task's settings are those of :class:`metawalker.task.TaskSpec`, under
@@ -175,6 +177,17 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
     ``average_speed_mps``, ``motor_work_j``, ``cost_of_transport`` (so far;
     ``inf`` before the hip has moved forward), ``time_s``, ``stance`` and the
     four reward parts.
+
+    ## Version History
+
+    * v1: today's model: a 0.5 ms physics step with the converged contact (time
+      constant 1.25 ms, ``docs/model.md``), Meta's PD at 2 kHz in the physics
+      loop, and the per-joule reward charging positive motor work by default
+      (``work_measure="positive"``: braking is free).
+    * v0: the former model (a 1 ms physics step, a 10 ms contact, the per-joule
+      reward charging all motor work); no longer registered, since this package
+      no longer builds that contact: ``gymnasium.make`` of a v0 id says that it
+      is deprecated and names v1.
 
     Reference: E. Schuitema, D. G. E. Hobbelen, P. P. Jonker, M. Wisse,
     J. G. D. Karssen, "Using a controller based on reinforcement learning for a

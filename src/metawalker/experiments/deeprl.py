@@ -1,6 +1,6 @@
 """Today's deep RL on Meta: Stable-Baselines3's PPO and SAC through the Gymnasium environment.
 
-Each algorithm learns on ``metawalker/Meta-v0`` with the paper's symmetric
+Each algorithm learns on ``metawalker/Meta-v1`` with the paper's symmetric
 observation and swing-leg torque, the same trainer (reward scheme), the same
 initial condition and episode ends (16 footsteps, falls, the timeout), and the
 same budget of simulated learning time as Q(lambda). The protocol matches the

@@ -91,7 +91,7 @@ def write_compare_report(out: Path, run_ids: list[str]) -> Path:
         f"# Q(lambda) beside deep RL on Meta\n\nSame robot, rewards, initial condition, episode ends and "
         f"budget: {budget:g} simulated minutes of learning per run; a greedy test run every 20 learning "
         "episodes. Q(lambda) runs through its own learning loop (the paper's protocol), PPO and SAC "
-        "(Stable-Baselines3, default hyperparameters, CPU) through `metawalker/Meta-v0` with the symmetric "
+        "(Stable-Baselines3, default hyperparameters, CPU) through `metawalker/Meta-v1` with the symmetric "
         "observation and the swing-leg torque scaled to [-1, 1].\n\n" + "\n".join(lines) + "\n\n"
         '"walked": runs with at least one 16-footstep test run; "median min to walk": simulated minutes '
         'to the first one; "final": the last test run.\n\n![learning curves](compare.png)\n'
