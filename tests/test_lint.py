@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_ruff_check_passes() -> None:
     ruff = shutil.which("ruff") or str(Path(sys.executable).with_name("ruff"))
     proc = subprocess.run(
-        [ruff, "check", "src", "tests", "scripts", "benchmarks"],
+        [ruff, "check", "src", "tests", "scripts", "benchmarks", "examples"],
         cwd=ROOT,
         capture_output=True,
         text=True,

@@ -288,3 +288,40 @@ def test_a_robot_logic_setting_out_of_range_is_refused_at_load(
         learning_runs=0,
     )
     _refused(path, f"{name}: must be in")
+
+
+RELEASE_0_1_0 = Path(__file__).parent / "data" / "policy-0.1.0.npz"
+"""A policy file written by metawalker 0.1.0 (``metawalker learn --problem walk --seed 31
+--minutes 1``), whose final greedy test run walked 16 footsteps at 0.5229213146699282 m/s."""
+
+
+def test_a_policy_file_of_release_0_1_0_loads_and_walks_as_it_did() -> None:
+    from metawalker import __version__
+    from metawalker.runs import make_episode
+    from metawalker.runtime import OnboardController
+    from metawalker.task.episode import run_episode
+
+    policy = load_policy(RELEASE_0_1_0)
+    assert policy.metadata["metawalker"] == "0.1.0" and __version__ != "0.1.0"
+    walk = run_episode(make_episode(RunConfig.from_dict(policy.config), "flat"), policy.greedy_controller())
+    assert (walk.footsteps, walk.hip_speed_mps) == (16, 0.5229213146699282)  # bit for bit
+    assert OnboardController(policy).policy is policy
+
+
+def test_the_release_is_named_alike_everywhere() -> None:
+    """pyproject.toml, ``metawalker.__version__``, the changelog's newest entry and CITATION.cff."""
+    import tomllib
+
+    from metawalker import __version__
+
+    root = Path(__file__).resolve().parents[1]
+    assert tomllib.loads((root / "pyproject.toml").read_text())["project"]["version"] == __version__
+    changelog = (root / "CHANGELOG.md").read_text()
+    assert changelog.split("\n## ", 2)[1].split("\n", 1)[0] == __version__
+    yaml = pytest.importorskip("yaml")
+    cff = yaml.safe_load((root / "CITATION.cff").read_text())
+    assert cff["version"] == __version__ and cff["title"].startswith("metawalker")
+    paper = cff["references"][0]
+    assert paper["title"].startswith("Using a controller based on reinforcement learning")
+    names = [a["family-names"] for a in paper["authors"]]
+    assert names == ["Schuitema", "Hobbelen", "Jonker", "Wisse", "Karssen"]

@@ -185,7 +185,8 @@ LEARN_SETTINGS = (
 # --------------------------------------------------------------------------- simulate
 CONTROLLERS_HELP = (
     "'pd' (Meta's own, at its own rate), 'pd:HZ' (at HZ), 'zero' (no torque), 'spring:K' (a passive "
-    "hip spring of K N m/rad) or a policy file (.npz)"
+    "hip spring of K N m/rad), a policy file (.npz) or your own, FILE.py:NAME or package.module:NAME "
+    "(see examples/own_controller.py)"
 )
 
 
@@ -216,6 +217,13 @@ def _load_controller(name: str) -> tuple[Any, dict[str, Any]]:
         except PolicyFileError as exc:
             raise UsageError(f"metawalker: {exc}") from None
         return policy.greedy_controller(), policy.walker_settings()
+    if ":" in name and kind not in ("pd", "spring"):
+        from metawalker.control.plugin import load_controller
+
+        try:
+            return load_controller(name), {}
+        except ValueError as exc:
+            raise UsageError(f"metawalker: controller {name!r}: {exc}") from None
     raise UsageError(f"metawalker: unknown controller {name!r}: use {CONTROLLERS_HELP}")
 
 
