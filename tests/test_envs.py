@@ -209,3 +209,35 @@ def test_bad_arguments_are_refused() -> None:
     ):
         with pytest.raises(ValueError):
             MetaEnv(**kwargs)
+
+
+def test_the_symmetric_observation_is_the_robots_state_layout() -> None:
+    """The environment's symmetric observation and its documented table are the robot logic's one
+    state layout (index, description, unit)."""
+    import re
+
+    from metawalker.envs.meta import SYMMETRIC_OBSERVATION, MetaEnv
+    from metawalker.robot.logic import STATE_LAYOUT
+
+    assert tuple((name, unit) for name, unit, _ in STATE_LAYOUT) == SYMMETRIC_OBSERVATION
+    doc = MetaEnv.__doc__.split('``observation="symmetric"``, ``Box', 1)[1]
+    rows = re.findall(r"^\s*\| (\d+) \| ([^|]+) \| ([^|]+) \|$", doc, flags=re.M)[: len(STATE_LAYOUT)]
+    assert [(int(i), d.strip(), u.strip()) for i, d, u in rows] == [
+        (i, desc, unit) for i, (_, unit, desc) in enumerate(STATE_LAYOUT)
+    ]
+
+
+def test_v1_ids_are_todays_model_and_v0_is_refused_as_deprecated() -> None:
+    """Gymnasium's version history: the ids moved to v1 with the physics and reward changes; a v0
+    id names its successor."""
+    from gymnasium.error import DeprecatedEnv
+
+    from metawalker.envs.meta import MetaEnv
+
+    assert (ENV_ID, DISCRETE_ENV_ID) == ("metawalker/Meta-v1", "metawalker/MetaDiscrete-v1")
+    for old, new in (("metawalker/Meta-v0", ENV_ID), ("metawalker/MetaDiscrete-v0", DISCRETE_ENV_ID)):
+        with pytest.raises(DeprecatedEnv, match=new.replace("/", ".")):
+            gym.make(old)
+    env = gym.make(ENV_ID).unwrapped
+    assert env.walker.physics.physics_dt_s == 0.0005 and env.task.work_measure == "positive"
+    assert "1 ms steps" not in MetaEnv.__doc__ and "## Version History" in MetaEnv.__doc__

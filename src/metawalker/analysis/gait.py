@@ -232,11 +232,6 @@ def set_slope(walker: Walker, slope_rad: float) -> None:
     )
 
 
-def _slope_of(walker: Walker) -> float:
-    g = walker.model.opt.gravity
-    return math.atan2(float(g[0]), float(-g[2]))
-
-
 # --------------------------------------------------------------------------------------------
 # Geometry on a scratch copy of the data (never disturbs the running simulation)
 # --------------------------------------------------------------------------------------------
@@ -424,7 +419,7 @@ def _strike(walker: Walker, controller: Controller, geo: _Geometry, ring: deque,
             break
         ring.append(_record(walker))
         if walker.time_s >= t_limit:
-            raise StepFailedError("timeout", walker.time_s)
+            raise StepFailedError(Outcome.TIMED_OUT.value, walker.time_s)
     landing = 1 - stance_before
     end = _record(walker)
     ticks = list(ring)

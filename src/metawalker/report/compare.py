@@ -28,7 +28,7 @@ def compare_table(runs: list[analysis.Run]) -> list[dict[str, Any]]:
             r.summary["first_walk_minutes"] for r in group if r.summary["first_walk_minutes"] is not None
         ]
         finals = [r.summary["final"] for r in group]
-        walking = [f for f in finals if f["footsteps"] >= analysis.FULL_FOOTSTEPS]
+        walking = [r.summary["final"] for r in group if r.summary["final"]["footsteps"] >= r.max_footsteps]
         cots = [f["cost_of_transport"] for f in walking if f["cost_of_transport"] is not None]
         walls = [r.task.get("wall_time_s") or r.summary.get("wall_time_s") or 0.0 for r in group]
         rows.append(
@@ -91,7 +91,7 @@ def write_compare_report(out: Path, run_ids: list[str]) -> Path:
         f"# Q(lambda) beside deep RL on Meta\n\nSame robot, rewards, initial condition, episode ends and "
         f"budget: {budget:g} simulated minutes of learning per run; a greedy test run every 20 learning "
         "episodes. Q(lambda) runs through its own learning loop (the paper's protocol), PPO and SAC "
-        "(Stable-Baselines3, default hyperparameters, CPU) through `metawalker/Meta-v0` with the symmetric "
+        "(Stable-Baselines3, default hyperparameters, CPU) through `metawalker/Meta-v1` with the symmetric "
         "observation and the swing-leg torque scaled to [-1, 1].\n\n" + "\n".join(lines) + "\n\n"
         '"walked": runs with at least one 16-footstep test run; "median min to walk": simulated minutes '
         'to the first one; "final": the last test run.\n\n![learning curves](compare.png)\n'
