@@ -1,10 +1,11 @@
 """Gait analysis study: the PD gait's limit cycles and the passive-walking grid.
 
-Writes ``docs/data/pd_cycles.csv``, ``docs/data/passive_grid.csv`` and
-``docs/data/swing_stiffness.csv``, and prints the numbers quoted in
-``docs/gait_analysis.md``. Run from the repository root::
+Writes ``docs/data/pd_cycles.csv``, ``docs/data/passive_grid.csv``,
+``docs/data/swing_stiffness.csv`` and ``docs/data/gait_convergence.csv`` (the PD
+gait's multipliers against the physics step, two methods), and prints the numbers
+quoted in ``docs/gait_analysis.md``. Run from the repository root::
 
-    PYTHONPATH=src python scripts/gait_study.py [--quick]
+    PYTHONPATH=src python scripts/gait_study.py [--quick] [--only pd|passive|stiffness|convergence]
 """
 
 from __future__ import annotations
@@ -26,7 +27,9 @@ from metawalker.analysis import (
     set_slope,
     walk_section_states,
 )
+from metawalker.analysis.kicks import floquet_by_kicks
 from metawalker.control import PDController, hip_spring
+from metawalker.robot.mjcf import SimOptions
 from metawalker.robot.params import GRAVITY_MPS2, META
 from metawalker.sim import GaitLogic, InitialCondition, Walker
 
@@ -80,6 +83,55 @@ def pd_cycles() -> None:
         print(row)
         rows.append(row)
     _write(OUT / "pd_cycles.csv", rows)
+
+
+CONVERGENCE_STEPS_S = (5e-4, 2.5e-4, 1e-4, 5e-5)
+"""Physics steps of the convergence table (s); 0.5 ms is the model's default."""
+
+CONVERGENCE_FD_STEPS = (1e-3, 2e-3, 4e-3)
+"""Difference steps of the heel-strike Jacobian in the convergence table (``fd_step``)."""
+
+
+def convergence() -> None:
+    """The PD gait's multipliers against the physics step: on the heel-strike section by
+    least-squares differences (three difference steps) and on the mid-swing section fitted
+    to 34 kicks of an uninterrupted walk. The PD runs at every physics step (its
+    continuous-time limit as the step shrinks); at 0.1 ms the kicks are also given with
+    Meta's 2 kHz PD, to separate the PD's rate from the physics step."""
+    rows = []
+    cases = [(dt, None) for dt in CONVERGENCE_STEPS_S] + [(1e-4, 2000.0)]
+    for dt, rate in cases:
+        w = Walker(physics=SimOptions(physics_dt_s=dt))
+        c = PDController(rate_hz=rate)
+        row: dict = {"physics_dt_s": dt, "pd_rate_hz": rate or 1.0 / dt}
+        t0 = time.perf_counter()
+        lc = None
+        if rate is None:
+            lc = find_limit_cycle(w, c)
+            row |= {"converged": lc.converged, "residual": lc.residual}
+            for fd in CONVERGENCE_FD_STEPS:
+                at = (
+                    lc
+                    if fd == lc.fd_step
+                    else find_limit_cycle(w, c, guess=lc.section, fd_step=fd, max_iter=0)
+                )
+                row[f"strike_max_multiplier_fd{fd:g}"] = at.max_multiplier
+            row["strike_multipliers"] = " ".join(f"{z.real:.4f}{z.imag:+.4f}j" for z in lc.multipliers[:4])
+            row["step_period_s"] = lc.step_period_s
+            row["gsn"] = gait_sensitivity_norm(w, c, lc).value if lc.stable else math.nan
+        row["strike_wall_s"] = time.perf_counter() - t0
+        k = floquet_by_kicks(w, c)
+        row |= {
+            "kicks_max_multiplier": k.max_multiplier,
+            "kicks_max_multiplier_sd": k.max_multiplier_sd,
+            "kicks_multipliers": " ".join(f"{z.real:.4f}{z.imag:+.4f}j" for z in k.multipliers[:4]),
+            "kicks_rank": k.rank,
+            "kicks_fit_rms": k.fit_rms,
+            "kicks_wall_s": k.wall_s,
+        }
+        print(row, flush=True)
+        rows.append(row)
+    _write(OUT / "gait_convergence.csv", rows)
 
 
 def passive_grid(quick: bool) -> None:
@@ -182,7 +234,7 @@ def _write(path: Path, rows: list[dict]) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="one knee-release delay only")
-    ap.add_argument("--only", choices=("pd", "passive", "stiffness"), default=None)
+    ap.add_argument("--only", choices=("pd", "passive", "stiffness", "convergence"), default=None)
     args = ap.parse_args()
     t0 = time.perf_counter()
     if args.only in (None, "stiffness"):
@@ -191,6 +243,8 @@ def main() -> None:
         pd_cycles()
     if args.only in (None, "passive"):
         passive_grid(args.quick)
+    if args.only in (None, "convergence"):
+        convergence()
     print(f"done in {time.perf_counter() - t0:.0f} s")
 
 

@@ -16,15 +16,19 @@ from metawalker.analysis.gait import (
     set_slope,
     walk_section_states,
 )
+from metawalker.analysis.kicks import MIDSWING_COORDS, KickedFloquet, floquet_by_kicks
 
 __all__ = [
+    "MIDSWING_COORDS",
     "SECTION_COORDS",
     "GaitSensitivity",
+    "KickedFloquet",
     "LimitCycle",
     "SectionMap",
     "StepFailedError",
     "StepOutcome",
     "find_limit_cycle",
+    "floquet_by_kicks",
     "gait_sensitivity_norm",
     "section_kind",
     "set_slope",
