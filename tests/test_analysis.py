@@ -212,3 +212,101 @@ def test_the_linearised_floor_response_matches_the_simulated_one(pd_cycle_in_loo
     g1 = (seq[0][1] - seq[1][1]) / (2 * e)
     assert np.allclose(g0, gsn.impulse_response[0], rtol=0.02, atol=0.02)
     assert np.allclose(g1, gsn.impulse_response[1], rtol=0.25, atol=0.3)
+
+
+# --------------------------------------------------------------------------------------------
+# The second method: a kicked walk on the mid-swing section
+# --------------------------------------------------------------------------------------------
+
+
+def test_a_kick_keeps_the_stance_foot_still_and_the_hip_bisecting() -> None:
+    import mujoco
+
+    from metawalker.analysis.kicks import _MidSwing
+
+    walker = Walker()
+    walker.reset()
+    for _ in range(5):
+        walker.step(0.0)
+    ms = _MidSwing(walker)
+    stance = 1 if walker.mirrored else 0
+    basis = ms.kick_basis(stance)
+    assert basis.shape == (walker.model.nv, 4)
+    jacp, jacr = np.zeros((3, walker.model.nv)), np.zeros((3, walker.model.nv))
+    mujoco.mj_jacBody(walker.model, walker.data, jacp, jacr, ms.foot[stance])
+    assert np.max(np.abs(jacp[[0, 2]] @ basis)) < 1e-12 and np.max(np.abs(jacr[1] @ basis)) < 1e-12
+    assert np.max(np.abs(basis[ms.vhip[0]] + basis[ms.vhip[1]])) < 1e-12
+    assert np.max(np.abs(basis[ms.vknee[stance]])) < 1e-12
+
+
+def test_the_kicked_walk_is_reproducible_and_fits_a_stable_map() -> None:
+    from metawalker.analysis import floquet_by_kicks
+
+    runs = [floquet_by_kicks(Walker(), PDController(), kicks=12, seed=3) for _ in range(2)]
+    assert np.array_equal(runs[0].multipliers, runs[1].multipliers)
+    assert runs[0].max_multiplier_sd == runs[1].max_multiplier_sd
+    k = runs[0]
+    assert k.pairs == 12 * 3 and 1 <= k.rank <= 12
+    assert 0.0 < k.max_multiplier < 1.0 and k.max_multiplier_sd > 0.0
+    other = floquet_by_kicks(Walker(), PDController(), kicks=12, seed=4)
+    assert not np.array_equal(other.multipliers, k.multipliers)
+    with pytest.raises(ValueError, match="kick size"):
+        floquet_by_kicks(Walker(), PDController(), kick_rps=math.nan)
+    with pytest.raises(ValueError, match="at least 12 kicks"):
+        floquet_by_kicks(Walker(), PDController(), kicks=11)
+
+
+def test_analyze_gait_cli_kicks_and_names_the_analysis_step(capsys: pytest.CaptureFixture[str]) -> None:
+    from metawalker.cli import main
+
+    assert main(["analyze", "gait", "--kicks", "12", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["kicks"]["kicks"] == 12 and r["kicks"]["pairs"] == 36 and r["kicks"]["section"] == "mid-swing"
+    assert 0.0 < r["kicks"]["max_multiplier"] < 1.0
+    assert r["physics_dt_s"] == pytest.approx(5e-4) and r["walked_pd_rate_hz"] is None
+    assert main(["analyze", "gait", "--kicks", "12"]) == 0
+    out = capsys.readouterr().out
+    assert "mid-swing, kicked" in out and "--physics-dt-s 0.0001" in out
+
+
+@pytest.mark.parametrize("bad", ["-1", "5", "1001", "x"])
+def test_analyze_gait_refuses_a_bad_kick_count(bad: str, capsys: pytest.CaptureFixture[str]) -> None:
+    from metawalker.cli import main
+
+    assert main(["analyze", "gait", "--kicks", bad]) == 2
+    err = capsys.readouterr().err
+    assert "--kicks" in err and "Traceback" not in err
+
+
+@pytest.mark.slow
+def test_meta_pd_at_the_analysis_step_finds_its_cycle(capsys: pytest.CaptureFixture[str]) -> None:
+    """Meta's 2 kHz PD on the 0.1 ms analysis step: the heel-strike map runs the law at every
+    physics step (sampled per 0.5 ms control tick it fell: 'no limit cycle found'), the
+    kicked walk at 2 kHz; both say the same gait."""
+    from metawalker.analysis import ANALYSIS_PHYSICS_DT_S
+    from metawalker.cli import main
+
+    args = ["analyze", "gait", "--physics-dt-s", f"{ANALYSIS_PHYSICS_DT_S:g}", "--kicks", "12", "--json"]
+    assert main(args) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["section"] == "crossing" and r["converged"] and r["stable"]
+    assert r["pd_rate_hz"] == pytest.approx(1 / ANALYSIS_PHYSICS_DT_S)
+    assert r["walked_pd_rate_hz"] == pytest.approx(2000.0)
+    assert abs(r["max_multiplier"] - r["kicks"]["max_multiplier"]) < 0.1
+    assert r["gsn"] is not None
+
+
+@pytest.mark.slow
+def test_heel_strike_multipliers_agree_with_a_fine_step_kicked_walk_at_the_analysis_step() -> None:
+    """The documented analysis (heel-strike map, least-squares differences) at the analysis
+    step against the independent estimate (34 kicks, mid-swing section) at half of it:
+    within 0.05 (docs/gait_analysis.md, 'Convergence'). At the model's 0.5 ms step the
+    heel-strike map's contact-timing jumps put it 0.14 off."""
+    from metawalker.analysis import ANALYSIS_PHYSICS_DT_S, floquet_by_kicks
+    from metawalker.robot.mjcf import SimOptions
+
+    pd = PDController(rate_hz=None)  # at every physics step
+    cycle = find_limit_cycle(Walker(physics=SimOptions(physics_dt_s=ANALYSIS_PHYSICS_DT_S)), pd)
+    fine = floquet_by_kicks(Walker(physics=SimOptions(physics_dt_s=ANALYSIS_PHYSICS_DT_S / 2)), pd)
+    assert cycle.converged and fine.max_multiplier_sd < 0.05
+    assert abs(cycle.max_multiplier - fine.max_multiplier) < 0.05

@@ -354,13 +354,20 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     values = settings | _spec_values(args, ANALYZE_SETTINGS)
     rate = getattr(controller, "rate_hz", None) if getattr(controller, "inner_pd", None) else None
     physics_dt = values.get("physics_dt_s", TaskSpec.physics_dt_s)
-    if isinstance(controller, PDController) and rate is not None and round(1 / (rate * physics_dt)) > 1:
-        # An in-loop PD slower than the physics: the same law on the same clock, sampled per control step.
+    walked = controller
+    slower = isinstance(controller, PDController) and rate is not None and round(1 / (rate * physics_dt)) > 1
+    if slower and rate * TaskSpec.physics_dt_s >= 1 - 1e-9:
+        # An in-loop PD at least as fast as the model's physics (Meta's 2 kHz) on a finer step: its
+        # clock is no section coordinate, so the heel-strike map runs the law at every physics step
+        # (its continuous-time limit); a kicked walk runs it at its own rate.
+        controller = PDController(controller.gains, rate_hz=None)
+    elif slower:
+        # A slower in-loop PD: the same law on the same clock, sampled per control step.
         if "control_hz" in values and abs(values["control_hz"] - rate) > 1e-9 * rate:
             raise UsageError(
                 f"metawalker analyze gait: {args.controller} runs at {rate:g} Hz: drop --control-hz"
             )
-        controller = PDController(controller.gains, rate_hz=rate, in_loop=False)
+        controller = walked = PDController(controller.gains, rate_hz=rate, in_loop=False)
         values["control_hz"] = rate
     try:
         spec = TaskSpec(**values)
@@ -368,6 +375,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         raise UsageError(f"metawalker analyze gait: {exc}") from None
     walker = make_walker(spec)
     cycle = find_limit_cycle(walker, controller)
+    pd_rate_hz = walker.pd_rate_hz
     if not cycle.found:
         print(
             f"error: metawalker analyze gait: no limit cycle found for {controller.name} on "
@@ -378,12 +386,14 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     gsn = gait_sensitivity_norm(walker, controller, cycle)
     half = gait_sensitivity_norm(walker, controller, cycle, floor_step_m=gsn.floor_step_m / 2)
     agree = abs(half.value - gsn.value) <= GSN_AGREEMENT * gsn.value
+    kicked = _kicked_floquet(walker, walked, args.kicks) if args.kicks else None
     summary = cycle.summary()
     result = {
         "controller": controller.name,
         "terrain": walker.terrain.spec(),
         "control_hz": walker.control_hz,
-        "pd_rate_hz": walker.pd_rate_hz,
+        "pd_rate_hz": pd_rate_hz,
+        "walked_pd_rate_hz": getattr(walked, "rate_hz", None) if walked is not controller else None,
         "section": cycle.kind,
         "converged": cycle.converged,
         "residual": cycle.residual,
@@ -404,6 +414,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         "iterations": cycle.iterations,
         "evaluations": cycle.evaluations,
         "wall_s": cycle.wall_s,
+        "physics_dt_s": walker.physics.physics_dt_s,
+        "kicks": kicked,
     }
 
     def human(r: dict[str, Any]) -> str:
@@ -421,10 +433,20 @@ def cmd_analyze(args: argparse.Namespace) -> int:
             + " disagree (the sampled map's jumps)"
         )
         status = "converged" if r["converged"] else "to within the sampled map's jumps"
+        pd_clock = (
+            [
+                f"  PD                 at every {r['physics_dt_s'] * 1e3:g} ms physics step on the section "
+                f"(its {r['walked_pd_rate_hz']:g} Hz clock is no section coordinate; "
+                f"the kicked walk runs it at {r['walked_pd_rate_hz']:g} Hz)"
+            ]
+            if r["walked_pd_rate_hz"]
+            else []
+        )
         return "\n".join(
             [
                 f"limit cycle of {r['controller']} on {r['terrain']} ({r['section']} section, "
                 f"{status}, residual {r['residual']:.1e}, {r['iterations']} Newton iterations)",
+                *pd_clock,
                 f"  fixed point        {fp}",
                 f"  step               {r['step_length_m']:.4f} m every {r['step_period_s']:.4f} s, "
                 f"{r['speed_mps']:.3f} m/s",
@@ -432,11 +454,61 @@ def cmd_analyze(args: argparse.Namespace) -> int:
                 f"  Floquet            {mult}",
                 f"  max |multiplier|   {r['max_multiplier']:.3f}: {'stable' if r['stable'] else 'UNSTABLE'}",
                 f"  gait sensitivity   {gsn_line}",
+                *_kicks_lines(r["kicks"], r["max_multiplier"], r["physics_dt_s"]),
             ]
         )
 
     _emit(_finite(result), args.json, human)
     return 0
+
+
+MAX_KICKS = 1000
+"""Most kicks ``analyze gait --kicks`` takes (each costs about five steps of walking)."""
+
+
+def _kick_count(text: str) -> int:
+    """``--kicks``: 0 (none) or from the fewest a map is fitted to up to :data:`MAX_KICKS`."""
+    from metawalker.analysis.kicks import MIN_KICKS
+
+    value = _int_at_least("--kicks", 0, MAX_KICKS)(text)
+    if 0 < value < MIN_KICKS:
+        raise argparse.ArgumentTypeError(f"--kicks must be 0 or at least {MIN_KICKS}, got {value}")
+    return value
+
+
+def _kicked_floquet(walker: Any, controller: Any, kicks: int) -> dict[str, Any]:
+    """The multipliers fitted to a kicked walk on the mid-swing section, as a JSON dict."""
+    from metawalker.analysis import StepFailedError
+    from metawalker.analysis.kicks import floquet_by_kicks
+
+    try:
+        return floquet_by_kicks(walker, controller, kicks=kicks).summary()
+    except StepFailedError as exc:
+        return {"failed": f"the kicked walk ended by {exc.reason} after {exc.time_s:.1f} s"}
+
+
+def _kicks_lines(kicked: dict[str, Any] | None, strike_max: float, physics_dt_s: float) -> list[str]:
+    """The human lines of the kicked walk's multipliers and of the analysis step."""
+    from metawalker.analysis import ANALYSIS_PHYSICS_DT_S
+
+    lines = []
+    if kicked is not None and "failed" in kicked:
+        lines.append(f"  mid-swing, kicked  not measured: {kicked['failed']}")
+    elif kicked is not None:
+        mult = ", ".join(f"{math.hypot(re, im):.3f}" for re, im in kicked["multipliers"][:3])
+        lines.append(
+            f"  mid-swing, kicked  max |multiplier| {kicked['max_multiplier']:.3f} "
+            f"+- {kicked['max_multiplier_sd']:.3f} (|leading| {mult}; {kicked['kicks']} kicks, "
+            f"{kicked['pairs']} steps fitted); heel strike - kicked: "
+            f"{strike_max - kicked['max_multiplier']:+.3f}"
+        )
+    if physics_dt_s > ANALYSIS_PHYSICS_DT_S * (1 + 1e-9):
+        lines.append(
+            f"  note               at {physics_dt_s * 1e3:g} ms physics the multipliers are biased by "
+            f"contact-timing jumps; analyse at --physics-dt-s {ANALYSIS_PHYSICS_DT_S:g} "
+            "(docs/gait_analysis.md)"
+        )
+    return lines
 
 
 def cmd_footfall(args: argparse.Namespace) -> int:
@@ -1244,6 +1316,13 @@ def build_parser() -> argparse.ArgumentParser:
     g = an_sub.add_parser("gait", help="the controller's period-one gait on the step-to-step map")
     g.add_argument("--controller", default="pd", help=CONTROLLERS_HELP)
     _spec_options(g, ANALYZE_SETTINGS, "the policy's, else ")
+    g.add_argument(
+        "--kicks",
+        type=_kick_count,
+        default=0,
+        help="also fit the multipliers to a walk given this many random kicks at mid-swing, a "
+        "second, independent method (0 or 12 to 1000; default: 0, none; 34 take 40 s at 0.1 ms physics)",
+    )
     g.add_argument("--json", action="store_true", help="print one JSON object")
     g.set_defaults(func=cmd_analyze)
     ff = an_sub.add_parser(

@@ -4,6 +4,7 @@ See ``docs/gait_analysis.md`` for the Poincare section, its coordinates and the 
 """
 
 from metawalker.analysis.gait import (
+    ANALYSIS_PHYSICS_DT_S,
     SECTION_COORDS,
     GaitSensitivity,
     LimitCycle,
@@ -19,6 +20,7 @@ from metawalker.analysis.gait import (
 from metawalker.analysis.kicks import MIDSWING_COORDS, KickedFloquet, floquet_by_kicks
 
 __all__ = [
+    "ANALYSIS_PHYSICS_DT_S",
     "MIDSWING_COORDS",
     "SECTION_COORDS",
     "GaitSensitivity",

@@ -113,6 +113,11 @@ TICK_RESIDUAL_TOLERANCE = 1e-2
 physics grid, the control clock ticks every 40 ms): Newton's residual stops at that
 level, and a point within this max-norm residual is taken as the gait (rad, rad/s, m, s)."""
 
+ANALYSIS_PHYSICS_DT_S = 1e-4
+"""The physics step (s) the heel-strike analysis is documented at: there its multipliers
+agree with a kicked walk's at half the step (``docs/gait_analysis.md``, "Convergence");
+at the model's 0.5 ms the map's contact-timing jumps bias the differences."""
+
 OUTPUT_NAMES = ("step_time_s", "step_length_m")
 """The gait indicators of the gait sensitivity norm, in the order of the output vectors."""
 

@@ -48,6 +48,10 @@ MIDSWING_COORDS: tuple[str, ...] = (
 """Coordinates of the mid-swing section (absolute thigh angles; rad, rad/s, m, m/s). The
 swing thigh angle equals the stance thigh angle on the section and is not a coordinate."""
 
+MIN_KICKS = 12
+"""Fewest kicks :func:`floquet_by_kicks` fits a map to: with the default 4 sections per kick,
+36 pairs for the 12 coordinates and the offset (fewer fit the noise)."""
+
 BOOTSTRAP_RESAMPLES = 200
 """Bootstrap resamples of the kicks for the spread of the largest multiplier."""
 
@@ -241,7 +245,8 @@ def floquet_by_kicks(
     :param walker: the walker (terrain, control rate, physics, gait logic); its state is
         overwritten.
     :param controller: the hip controller, reset once at the start of the walk.
-    :param kicks: kicks applied, one every ``steps_per_kick`` mid-swing sections.
+    :param kicks: kicks applied, one every ``steps_per_kick`` mid-swing sections (at least
+        :data:`MIN_KICKS`).
     :param steps_per_kick: mid-swing sections between kicks (at least 2; each gives
         ``steps_per_kick - 1`` pairs of the map).
     :param kick_rps: RMS size of a kick's generalised velocity (rad/s, m/s).
@@ -251,8 +256,8 @@ def floquet_by_kicks(
     :param max_step_s: no mid-swing section within this time fails (s).
     :raises StepFailedError: the walk fell, blew up or stopped swinging.
     """
-    if kicks < 1 or steps_per_kick < 2:
-        raise ValueError("at least one kick and two sections per kick are needed")
+    if kicks < MIN_KICKS or steps_per_kick < 2:
+        raise ValueError(f"at least {MIN_KICKS} kicks and two sections per kick are needed")
     if not (math.isfinite(kick_rps) and kick_rps > 0):
         raise ValueError(f"kick size must be a positive number of rad/s, got {kick_rps}")
     t0 = time.perf_counter()
