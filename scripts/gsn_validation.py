@@ -1,20 +1,25 @@
 """Does the gait sensitivity norm predict robustness? GSN against success on random tile floors.
 
-For Meta's PD at several gains (in the physics loop at 2 kHz, every physics step) and for learned
-policies (sampled at their 25 Hz control rate), compute the limit cycle, its
-gait sensitivity norm, and the share of random tile floors on which the
-controller takes 16 footsteps from the paper's initial condition (the
-robustness evaluation of ``metawalker.experiments.tasks``). Writes
-``docs/data/gsn_validation.csv`` and ``docs/figures/gsn_vs_success.png`` and
-prints the rank and linear correlations. Run from the repository root::
+For Meta's PD at several gains and for learned policies (sampled at their 25 Hz
+control rate), compute the limit cycle and its gait sensitivity norm at the
+analysis physics step (``--physics-dt-s``, default 0.1 ms, where the heel-strike
+multipliers are converged; the PD then runs at every physics step), and the share
+of random tile floors on which the controller takes 16 footsteps from the paper's
+initial condition on the model itself (0.5 ms physics, Meta's PD at 2 kHz; the
+robustness evaluation of ``metawalker.experiments.tasks``, the same floors for
+every controller). Writes ``docs/data/gsn_validation.csv`` (with each floor's
+outcome, 1 for 16 footsteps) and ``docs/figures/gsn_vs_success.png`` and prints
+the rank and linear correlations, with a bootstrap over the floors and a
+permutation test of the rank correlation. Run from the repository root::
 
-    PYTHONPATH=src python scripts/gsn_validation.py [--policies DIR ...] [--floors 30]
+    PYTHONPATH=src python scripts/gsn_validation.py [--policies DIR ...] [--floors 60] [--physics-dt-s 1e-4]
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -51,15 +56,22 @@ GSN_AGREEMENT = 0.1
 """A GSN counts as computable when the cycle is stable and its values at the default floor
 step and half of it agree to this relative difference."""
 
+RESAMPLES = 2000
+"""Bootstrap resamples of the floors and random permutations of the correlation tests."""
 
-def analyse(name: str, controller: Any, config: RunConfig, floors: int) -> dict[str, Any]:
-    """Limit cycle, GSN and tile-floor success rates of one controller."""
+
+def analyse(
+    name: str, analysed: Any, config: RunConfig, evaluated: Any, eval_config: RunConfig, floors: int
+) -> dict[str, Any]:
+    """Limit cycle and GSN of ``analysed`` on ``config``, and tile-floor success of ``evaluated``
+    on ``eval_config`` (the same law on the model's own physics)."""
     t0 = time.perf_counter()
     walker = make_walker(config)
-    cycle = find_limit_cycle(walker, controller)
+    cycle = find_limit_cycle(walker, analysed)
     row: dict[str, Any] = {
         "controller": name,
         "control_hz": config.control_hz,
+        "analysis_physics_dt_s": config.physics_dt_s,
         "section": cycle.kind,
         "found": cycle.found,
         "residual": cycle.residual,
@@ -73,20 +85,23 @@ def analyse(name: str, controller: Any, config: RunConfig, floors: int) -> dict[
         "walk_step_time_sd_s": math.nan,
     }
     # How regular the gait is on flat ground: the spread of the last 20 step times of a 30 s walk.
-    recs, _ = walk_section_states(walker, controller, duration_s=30.0)
+    recs, _ = walk_section_states(walker, analysed, duration_s=30.0)
     if len(recs) >= 25:
         row["walk_step_time_sd_s"] = float(np.std([r.step_time_s for r in recs[-20:]]))
     if cycle.found:
-        g = gait_sensitivity_norm(walker, controller, cycle)
-        h = gait_sensitivity_norm(walker, controller, cycle, floor_step_m=g.floor_step_m / 2)
+        g = gait_sensitivity_norm(walker, analysed, cycle)
+        h = gait_sensitivity_norm(walker, analysed, cycle, floor_step_m=g.floor_step_m / 2)
         row["gsn"], row["gsn_half_step"] = g.value, h.value
         # An unstable cycle's impulse response grows: its sum is no norm of the gait.
         row["gsn_computable"] = cycle.stable and abs(h.value - g.value) <= GSN_AGREEMENT * g.value
     rates = []
     for cm in HEIGHTS_CM:
-        ev = evaluate_on_floors(controller, config, cm / 100.0, floors, EVAL_SEED)
+        ev = evaluate_on_floors(evaluated, eval_config, cm / 100.0, floors, EVAL_SEED)
         row[f"success_{cm:g}cm"] = ev["success_rate"]
         rates.append(ev["success_rate"])
+        row[f"floors_{cm:g}cm"] = "".join(
+            "1" if r["footsteps"] >= eval_config.max_footsteps else "0" for r in ev["runs"]
+        )
     row["success_mean"] = float(np.mean(rates))
     row["wall_s"] = time.perf_counter() - t0
     print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}, flush=True)
@@ -130,7 +145,7 @@ def plot(rows: list[dict[str, Any]], path: Path, stats: dict[str, float]) -> Non
                 [100 * r["success_mean"] for r in pts],
                 marker=marker,
                 color=color,
-                label="Meta's PD (2 kHz, in the loop)" if kind == "pd" else "learned policy (25 Hz)",
+                label="Meta's PD" if kind == "pd" else "learned policy (25 Hz)",
             )
             for r in pts:
                 ax.annotate(
@@ -155,23 +170,69 @@ def plot(rows: list[dict[str, Any]], path: Path, stats: dict[str, float]) -> Non
     fig.savefig(path)
 
 
+def correlation_tests(gsn: np.ndarray, floors: np.ndarray, seed: int = 0) -> dict[str, float]:
+    """How far the rank correlation of GSN and mean success is from noise.
+
+    :param gsn: the GSN of each gait.
+    :param floors: each gait's outcomes (rows: gaits; columns: floors of every height,
+        1 for 16 footsteps), the same floors for every gait.
+    :returns: Spearman and Pearson of the GSN against the mean success; the 5-95 %
+        interval of Spearman and the share of it above 0 over bootstrap resamples of the
+        floors (drawn together for all gaits); the two-sided permutation p-value of
+        Spearman (the GSNs shuffled among the gaits).
+    """
+    rng = np.random.default_rng(seed)
+    success = floors.mean(axis=1)
+    rho = spearman(gsn, success)
+    boot = []
+    for _ in range(RESAMPLES):
+        s = floors[:, rng.integers(0, floors.shape[1], floors.shape[1])].mean(axis=1)
+        if np.ptp(s) > 0:
+            boot.append(spearman(gsn, s))
+    perm = [spearman(rng.permutation(gsn), success) for _ in range(RESAMPLES)]
+    return {
+        "n": len(gsn),
+        "spearman": rho,
+        "pearson": pearson(gsn, success),
+        "spearman_boot_5": float(np.percentile(boot, 5)),
+        "spearman_boot_95": float(np.percentile(boot, 95)),
+        "spearman_boot_above_0": float(np.mean(np.array(boot) > 0)),
+        "spearman_permutation_p": float(np.mean(np.abs(perm) >= abs(rho) - 1e-12)),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--policies", nargs="*", default=[], metavar="DIR", help="folders with a policy.npz")
-    ap.add_argument("--floors", type=int, default=30, help="random floors per tile height (default 30)")
+    ap.add_argument("--floors", type=int, default=60, help="random floors per tile height (default 60)")
+    ap.add_argument(
+        "--physics-dt-s",
+        type=float,
+        default=1e-4,
+        help="physics step of the limit-cycle analysis (s; default 1e-4, the converged step)",
+    )
     ap.add_argument("--out", default="docs/data/gsn_validation.csv")
     ap.add_argument("--figure", default="docs/figures/gsn_vs_success.png")
     args = ap.parse_args()
     t0 = time.perf_counter()
     rows = []
+    model = RunConfig()
+    analysis = RunConfig(physics_dt_s=args.physics_dt_s)
+    fine = args.physics_dt_s < model.physics_dt_s
     for kp, kd, ref in PD_SETTINGS:
-        controller = PDController(PDGains(kp, kd, ref))
-        rows.append(analyse(f"pd {kp:g}/{kd:g}/{ref:g}", controller, RunConfig(), args.floors))
+        gains = PDGains(kp, kd, ref)
+        # Meta's PD at 2 kHz on the model; at a finer analysis step, at every physics step.
+        analysed = PDController(gains, rate_hz=None) if fine else PDController(gains)
+        rows.append(
+            analyse(f"pd {kp:g}/{kd:g}/{ref:g}", analysed, analysis, PDController(gains), model, args.floors)
+        )
     for folder in args.policies:
         policy = load_policy(Path(folder) / "policy.npz")
         config = RunConfig(**policy.walker_settings())
         seed = policy.config.get("seed", Path(folder).name)
-        rows.append(analyse(f"learned seed{seed}", policy.greedy_controller(), config, args.floors))
+        fine_config = dataclasses.replace(config, physics_dt_s=args.physics_dt_s)
+        controller = policy.greedy_controller()
+        rows.append(analyse(f"learned seed{seed}", controller, fine_config, controller, config, args.floors))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("w", newline="") as f:
@@ -179,13 +240,8 @@ def main() -> None:
         wr.writeheader()
         wr.writerows(rows)
     ok = [r for r in rows if r["gsn_computable"]]
-    gsn = np.array([r["gsn"] for r in ok])
-    success = np.array([r["success_mean"] for r in ok])
-    stats = {"n": len(ok), "spearman": spearman(gsn, success), "pearson": pearson(gsn, success)}
-    pd_ok = [r for r in ok if r["controller"].startswith("pd")]
-    if len(pd_ok) >= 3:
-        g, s = np.array([r["gsn"] for r in pd_ok]), np.array([r["success_mean"] for r in pd_ok])
-        stats |= {"n_pd": len(pd_ok), "spearman_pd": spearman(g, s), "pearson_pd": pearson(g, s)}
+    outcomes = np.array([[int(c) for h in HEIGHTS_CM for c in r[f"floors_{h:g}cm"]] for r in ok])
+    stats = correlation_tests(np.array([r["gsn"] for r in ok]), outcomes)
     print(stats)
     print(f"not computable: {[r['controller'] for r in rows if not r['gsn_computable']]}")
     plot(rows, Path(args.figure), stats)

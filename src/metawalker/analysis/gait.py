@@ -139,7 +139,7 @@ class StepFailedError(RuntimeError):
 # The Walker as the analysis uses it: addresses by name, placing a state, records
 # --------------------------------------------------------------------------------------------
 
-_FAILURES = {SimStatus.FELL: Outcome.FELL.value, SimStatus.BLEW_UP: Outcome.BLEW_UP.value}
+FAILURE_REASONS = {SimStatus.FELL: Outcome.FELL.value, SimStatus.BLEW_UP: Outcome.BLEW_UP.value}
 """The name of a failed step's reason, as the episode outcomes write it."""
 
 
@@ -159,7 +159,7 @@ class _Addr:
         self.vankle = (v("ankle_L"), v("ankle_R"))
 
 
-def _use_controller(walker: Walker, controller: Controller) -> None:
+def use_controller(walker: Walker, controller: Controller) -> None:
     """Switch the walker's in-loop PD to the controller's (or off), as ``run_episode`` does."""
     inner = getattr(controller, "inner_pd", None)
     walker.set_pd(*(inner if inner is not None else (None,)))
@@ -422,7 +422,7 @@ def _strike(walker: Walker, controller: Controller, geo: _Geometry, ring: deque,
             taken.append((walker.snapshot(), -tau if stance_before else tau))
         res = walker.step_symmetric(tau)
         if res.status != SimStatus.RUNNING:
-            raise StepFailedError(_FAILURES[res.status], walker.time_s)
+            raise StepFailedError(FAILURE_REASONS[res.status], walker.time_s)
         if res.touchdowns and not res.footsteps:
             raise StepFailedError("uncounted", walker.time_s)
         if res.footsteps:
@@ -531,7 +531,7 @@ class SectionMap:
         self.geo = _Geometry(walker)
         self.evaluations = 0
         self.start_hip_x_m = 0.0
-        _use_controller(walker, controller)
+        use_controller(walker, controller)
 
     def full(self, xfree: np.ndarray, template: np.ndarray | None = None) -> np.ndarray:
         """A full section vector with the free coordinates ``xfree`` (fixed ones zero or
@@ -675,7 +675,7 @@ def walk_section_states(
     """
     kind = kind or section_kind(walker, controller)
     geo = _Geometry(walker)
-    _use_controller(walker, controller)
+    use_controller(walker, controller)
     walker.reset(initial)
     controller.reset(walker.obs)
     records: list[SectionRecord] = []

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from metawalker.analysis.gait import _FAILURES, _I, SECTION_COORDS, StepFailedError, _use_controller
+from metawalker.analysis.gait import FAILURE_REASONS, SECTION_COORDS, StepFailedError, use_controller
 from metawalker.sim import SimStatus
 from metawalker.sim.walker import PAPER_INITIAL, InitialCondition, Walker
 from metawalker.task import Controller
@@ -43,7 +43,7 @@ MIDSWING_COORDS: tuple[str, ...] = (
     "stance_ankle_rad",
     "swing_ankle_rad",
     "hip_height_m",
-    *SECTION_COORDS[_I["hip_vx_mps"] : _I["swing_ankle_rate_rps"] + 1],
+    *SECTION_COORDS[SECTION_COORDS.index("hip_vx_mps") : SECTION_COORDS.index("swing_ankle_rate_rps") + 1],
 )
 """Coordinates of the mid-swing section (absolute thigh angles; rad, rad/s, m, m/s). The
 swing thigh angle equals the stance thigh angle on the section and is not a coordinate."""
@@ -191,7 +191,7 @@ def _walk_until_section(
         motor_tau = walker.motor_torque(tau)
         res = walker.step(motor_tau)
         if res.status != SimStatus.RUNNING:
-            raise StepFailedError(_FAILURES[res.status], walker.time_s)
+            raise StepFailedError(FAILURE_REASONS[res.status], walker.time_s)
         phase1 = ms.phase(d.qpos)
         if phase0 * phase1 > 0.0 or phase0 == 0.0:
             continue
@@ -263,7 +263,7 @@ def floquet_by_kicks(
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     ms = _MidSwing(walker)
-    _use_controller(walker, controller)
+    use_controller(walker, controller)
     walker.reset(initial)
     controller.reset(walker.obs)
     for _ in range(warmup_steps):
