@@ -310,3 +310,13 @@ def test_heel_strike_multipliers_agree_with_a_fine_step_kicked_walk_at_the_analy
     fine = floquet_by_kicks(Walker(physics=SimOptions(physics_dt_s=ANALYSIS_PHYSICS_DT_S / 2)), pd)
     assert cycle.converged and fine.max_multiplier_sd < 0.05
     assert abs(cycle.max_multiplier - fine.max_multiplier) < 0.05
+
+
+def test_analyze_gait_refuses_a_pd_rate_the_physics_step_does_not_divide(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from metawalker.cli import main
+
+    assert main(["analyze", "gait", "--controller", "pd:4000", "--physics-dt-s", "0.0001"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "pd:4000" in err and "does not divide" in err

@@ -360,6 +360,12 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         # An in-loop PD at least as fast as the model's physics (Meta's 2 kHz) on a finer step: its
         # clock is no section coordinate, so the heel-strike map runs the law at every physics step
         # (its continuous-time limit); a kicked walk runs it at its own rate.
+        from metawalker.robot.logic import steps_per_control
+
+        try:
+            steps_per_control(1.0 / rate, physics_dt)
+        except ValueError as exc:
+            raise UsageError(f"metawalker analyze gait: {args.controller}: {exc}") from None
         controller = PDController(controller.gains, rate_hz=None)
     elif slower:
         # A slower in-loop PD: the same law on the same clock, sampled per control step.
