@@ -4,6 +4,7 @@ See ``docs/gait_analysis.md`` for the Poincare section, its coordinates and the 
 """
 
 from metawalker.analysis.gait import (
+    ANALYSIS_PHYSICS_DT_S,
     SECTION_COORDS,
     GaitSensitivity,
     LimitCycle,
@@ -16,15 +17,20 @@ from metawalker.analysis.gait import (
     set_slope,
     walk_section_states,
 )
+from metawalker.analysis.kicks import MIDSWING_COORDS, KickedFloquet, floquet_by_kicks
 
 __all__ = [
+    "ANALYSIS_PHYSICS_DT_S",
+    "MIDSWING_COORDS",
     "SECTION_COORDS",
     "GaitSensitivity",
+    "KickedFloquet",
     "LimitCycle",
     "SectionMap",
     "StepFailedError",
     "StepOutcome",
     "find_limit_cycle",
+    "floquet_by_kicks",
     "gait_sensitivity_norm",
     "section_kind",
     "set_slope",

@@ -113,6 +113,11 @@ TICK_RESIDUAL_TOLERANCE = 1e-2
 physics grid, the control clock ticks every 40 ms): Newton's residual stops at that
 level, and a point within this max-norm residual is taken as the gait (rad, rad/s, m, s)."""
 
+ANALYSIS_PHYSICS_DT_S = 1e-4
+"""The physics step (s) the heel-strike analysis is documented at: there its multipliers
+agree with a kicked walk's at half the step (``docs/gait_analysis.md``, "Convergence");
+at the model's 0.5 ms the map's contact-timing jumps bias the differences."""
+
 OUTPUT_NAMES = ("step_time_s", "step_length_m")
 """The gait indicators of the gait sensitivity norm, in the order of the output vectors."""
 
@@ -134,7 +139,7 @@ class StepFailedError(RuntimeError):
 # The Walker as the analysis uses it: addresses by name, placing a state, records
 # --------------------------------------------------------------------------------------------
 
-_FAILURES = {SimStatus.FELL: Outcome.FELL.value, SimStatus.BLEW_UP: Outcome.BLEW_UP.value}
+FAILURE_REASONS = {SimStatus.FELL: Outcome.FELL.value, SimStatus.BLEW_UP: Outcome.BLEW_UP.value}
 """The name of a failed step's reason, as the episode outcomes write it."""
 
 
@@ -154,7 +159,7 @@ class _Addr:
         self.vankle = (v("ankle_L"), v("ankle_R"))
 
 
-def _use_controller(walker: Walker, controller: Controller) -> None:
+def use_controller(walker: Walker, controller: Controller) -> None:
     """Switch the walker's in-loop PD to the controller's (or off), as ``run_episode`` does."""
     inner = getattr(controller, "inner_pd", None)
     walker.set_pd(*(inner if inner is not None else (None,)))
@@ -412,7 +417,7 @@ def _strike(walker: Walker, controller: Controller, geo: _Geometry, ring: deque,
             taken.append((walker.snapshot(), -tau if stance_before else tau))
         res = walker.step_symmetric(tau)
         if res.status != SimStatus.RUNNING:
-            raise StepFailedError(_FAILURES[res.status], walker.time_s)
+            raise StepFailedError(FAILURE_REASONS[res.status], walker.time_s)
         if res.touchdowns and not res.footsteps:
             raise StepFailedError("uncounted", walker.time_s)
         if res.footsteps:
@@ -521,7 +526,7 @@ class SectionMap:
         self.geo = _Geometry(walker)
         self.evaluations = 0
         self.start_hip_x_m = 0.0
-        _use_controller(walker, controller)
+        use_controller(walker, controller)
 
     def full(self, xfree: np.ndarray, template: np.ndarray | None = None) -> np.ndarray:
         """A full section vector with the free coordinates ``xfree`` (fixed ones zero or
@@ -665,7 +670,7 @@ def walk_section_states(
     """
     kind = kind or section_kind(walker, controller)
     geo = _Geometry(walker)
-    _use_controller(walker, controller)
+    use_controller(walker, controller)
     walker.reset(initial)
     controller.reset(walker.obs)
     records: list[SectionRecord] = []
