@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import pickle
@@ -78,6 +79,18 @@ def _scale(name: str, value):
         (None, _scale("actions", np.linspace(-1e6, 1e6, 60)), "within +-8 N m"),
         (None, _scale("coder_offsets", np.nan), "coder_offsets must be in [0, 1)"),
         (lambda m: m.update(learning_time_s=float("nan")), None, "learning_time_s must be a number >= 0"),
+        # issue 27, item 4: accepted before
+        (None, _scale("coder_lows", 1e300), "coder_lows differ from the ranges config.tiles.state_ranges"),
+        (None, _scale("coder_inv_widths", 1e-300), "coder_inv_widths differ from"),
+        (_set("tiles.state_ranges", [[-1, 1]] * 6), None, "coder_lows differ from"),
+        (_set("bogus", 1), None, "policy.config.bogus: unknown key"),
+        (_set("learner.bogus", 1), None, "policy.config.learner.bogus: unknown key"),
+        (_set("minutes", -5), None, "policy.config.minutes: must be in (0, 100000] min"),
+        (_set("seed", 2**70), None, "policy.config.seed: must be an integer in [0, 2^63)"),
+        (_set("seed", "3"), None, "policy.config.seed: expected an integer"),
+        (_set("control_hz", float("nan")), None, "policy.config.control_hz"),
+        (_set("test_every", 0), None, "policy.config.test_every"),
+        (_set("randomize", "all"), None, "policy.config.randomize"),
     ],
 )
 def test_arrays_that_contradict_the_config_are_refused(
@@ -86,7 +99,7 @@ def test_arrays_that_contradict_the_config_are_refused(
     bad = _rewrite(policy, tmp_path / "bad.npz", edit_meta, edit_arrays)
     with pytest.raises(PolicyFileError) as info:
         load_policy(bad)
-    assert needle in str(info.value)
+    assert needle in str(info.value) and str(bad) in str(info.value)
 
 
 def test_the_fixture_stores_its_changed_weights(policy: Path) -> None:
@@ -129,7 +142,7 @@ def _init(key: str, value):
         (
             None,
             lambda a: a.update(changed_index=np.arange(4097, dtype=np.uint32), changed_value=np.zeros(4097)),
-            "4097 changed weights, more than the table of 4096",
+            "changed_index unpacks to 16516 bytes, more than the 4 changed weights its metadata declares",
         ),
         (lambda m: m.pop("initial_weights"), None, "initial_weights is missing"),
         (_init("recipe", "random.random()"), None, "is not one this metawalker draws"),
@@ -168,7 +181,7 @@ def test_a_zip_bomb_is_refused_before_unpacking(policy: Path, tmp_path: Path) ->
     with pytest.raises(PolicyFileError, match=r"unexpected member 'extra.npy'"):
         load_policy(bad)
     huge = _rewrite(policy, tmp_path / "weights.npz", extra={"weights": np.zeros(8 << 20)})
-    with pytest.raises(PolicyFileError, match=r"weights unpacks to \d+ bytes, more than the table of 4096"):
+    with pytest.raises(PolicyFileError, match=r"weights unpacks to \d+ bytes, more than the 4096 weights of"):
         load_policy(huge)
     for name, big in (
         ("changed_index", np.zeros(8 << 20, dtype=np.uint32)),
@@ -272,3 +285,62 @@ def test_an_interrupted_animation_leaves_no_half_file(tmp_path: Path) -> None:
     with pytest.raises(RuntimeError), GifWriter(tmp_path / "walk.gif", 25.0):
         raise RuntimeError("stopped")
     assert list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------- issue 27, item 1
+def _peak_bytes(fn) -> int:
+    """Peak of NumPy's and Python's allocations (tracemalloc sees both) while ``fn`` runs."""
+    import tracemalloc
+
+    tracemalloc.start()
+    with contextlib.suppress(PolicyFileError):
+        fn()
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return peak
+
+
+@pytest.mark.parametrize("table_size", [2**40, "1099511627776", 2.0**40, None, True])
+def test_a_bomb_sized_by_its_own_metadata_is_refused_before_unpacking(
+    policy: Path, tmp_path: Path, table_size
+) -> None:
+    big = np.zeros(16 << 20)  # 128 MB of zeros that compress to ~128 kB
+    bomb = _rewrite(
+        policy,
+        tmp_path / "bomb.npz",
+        _set("tiles.table_size", table_size),
+        _scale("changed_value", big),
+    )
+    assert bomb.stat().st_size < 2 << 20
+    with pytest.raises(PolicyFileError, match=r"table_size"):
+        load_policy(bomb)
+    assert _peak_bytes(lambda: load_policy(bomb)) < 16 << 20
+
+
+def test_a_bomb_within_a_valid_table_size_is_refused_past_the_changed_weights_it_declares(
+    policy: Path, tmp_path: Path
+) -> None:
+    big = np.zeros(16 << 20)
+    bomb = _rewrite(
+        policy, tmp_path / "bomb.npz", _set("tiles.table_size", 2**28), _scale("changed_value", big)
+    )
+    with pytest.raises(PolicyFileError, match=r"changed_value unpacks to \d+ bytes, more than the 4 changed"):
+        load_policy(bomb)
+    assert _peak_bytes(lambda: load_policy(bomb)) < 16 << 20
+
+
+def test_the_absolute_caps_are_stated() -> None:
+    import metawalker.io.policyfile as pf
+
+    assert pf.MAX_TABLE_SIZE == 2**28 and "2^28" in pf.__doc__ and "absolute" in pf.__doc__
+
+
+def test_the_loaders_run_keys_are_run_configs_own() -> None:
+    import dataclasses
+
+    import metawalker.io.policyfile as pf
+    import metawalker.runs as runs
+    from metawalker.task.spec import TaskSpec
+
+    own = {f.name for f in dataclasses.fields(RunConfig)} - {f.name for f in dataclasses.fields(TaskSpec)}
+    assert set(pf.RUN_KEYS) == own and pf.RANDOMIZE == runs.RANDOMIZE

@@ -43,10 +43,7 @@ from metawalker.robot.terrain import TileTerrain, parse_terrain
 from metawalker.sim.walker import Walker
 from metawalker.task.episode import Episode, EpisodeSummary, run_episode
 from metawalker.task.perturbations import CONDITIONS, PerturbedEpisodes, condition
-from metawalker.task.spec import GAIT_SETTINGS, TaskSpec, require_range, require_terrain
-
-MAX_MINUTES = 100_000.0
-"""The longest learning session (simulated minutes, about 69 days): hours of wall time already."""
+from metawalker.task.spec import GAIT_SETTINGS, MAX_MINUTES, TaskSpec, require_range, require_terrain
 
 CURVE_FIELDS = (
     "test",

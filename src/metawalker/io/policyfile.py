@@ -10,11 +10,17 @@ over the metadata and every array detects corruption.
 
 The SHA-256 is for integrity, not authenticity: it is not keyed, so anyone
 who can edit a file can recompute it. Load policy files you trust. Loading
-checks, before anything is decompressed, that the archive holds only the
-arrays below and that each is no larger than the configuration allows (a
-compressed "bomb" is refused); then that every array fits the configuration:
-shapes, finite values, positive tile widths, the number of actions and the
-torque limit.
+checks, before any array is decompressed, that the archive holds only the
+arrays below, that its config is a valid run configuration (every key known,
+every value in range: :func:`check_config`), and that each array is no larger
+than that validated config allows (a compressed "bomb" is refused): the
+table's arrays at most the weights the file declares (version 2: its
+``changed_weights``; version 1: the table), which are at most the table size,
+whose absolute cap is 2^28 weights (:data:`MAX_TABLE_SIZE`, 2 GiB of float64);
+the metadata at most 4 MiB, every other array at most 1 MiB. Then that every
+array fits the configuration: shapes, finite values, the tile coder's ranges
+and widths those of the config's ``tiles.state_ranges`` and tile counts, the
+number of actions and the torque limit.
 
 Format version 2 (written) stores the weights sparsely. Learning changes only
 the weights of the tiles it visits, a small part of the table; the rest keep
@@ -68,8 +74,14 @@ from metawalker import __version__
 from metawalker.configtools import ConfigError, from_dict
 from metawalker.io.files import atomic_path
 from metawalker.learning.qlambda import GreedyPolicy, LearnerParams, QLambdaAgent, WeightInit
-from metawalker.learning.tilecoding import STATE_NAMES, TileCoder, TileCodingConfig, action_tile_coords
-from metawalker.task.spec import GAIT_SETTINGS, TaskSpec, require_range, setting_docs
+from metawalker.learning.tilecoding import (
+    MAX_TABLE_SIZE,
+    STATE_NAMES,
+    TileCoder,
+    TileCodingConfig,
+    action_tile_coords,
+)
+from metawalker.task.spec import GAIT_SETTINGS, MAX_MINUTES, TaskSpec, require_range, setting_docs
 
 FORMAT = "metawalker-policy"
 FORMAT_VERSION = 2
@@ -91,7 +103,25 @@ ARRAYS_BY_VERSION = {
 ARRAYS = ARRAYS_BY_VERSION[FORMAT_VERSION]
 """The arrays of the version this module writes."""
 BYTES_PER_WEIGHT = {"weights": 8, "changed_index": 4, "changed_value": 8}
-"""Bytes per weight of the table's arrays: each unpacks to at most this times the table size."""
+"""Bytes per weight of the table's arrays: each unpacks to at most this times the weights it holds."""
+RUN_KEYS = ("seed", "minutes", "terrain_changes", "test_every", "learner", "tiles", "randomize")
+"""The keys of a run configuration besides the task's settings (``RunConfig``'s own fields)."""
+RANDOMIZE = (
+    "none",
+    "delay",
+    "sensor_noise",
+    "quantization",
+    "torque_ripple",
+    "motor_lag",
+    "masses",
+    "inertias",
+    "ankle_stiffness",
+    "friction",
+    "tiles",
+    "mix",
+)
+"""What a learning session may randomise (``metawalker.runs.RANDOMIZE``, spelled out here: the
+perturbations' module imports MuJoCo, which the on-board runtime's loader must not)."""
 
 
 class PolicyFileError(ValueError):
@@ -281,13 +311,7 @@ def load_policy(path: str | Path) -> Policy:
                 raise PolicyFileError(
                     f"{path}: its metadata is not valid JSON (corrupt file); {hint}"
                 ) from None
-            table_size = _table_size(meta)
-            for name, per_weight in BYTES_PER_WEIGHT.items():
-                if table_size is not None and sizes.get(name, 0) > per_weight * table_size + NPY_HEADER_BYTES:
-                    raise PolicyFileError(
-                        f"{path}: member {name} unpacks to {sizes[name]} bytes, more than the table of "
-                        f"{table_size} weights its config declares (corrupt or hostile file)"
-                    )
+            _check_sizes(path, meta, sizes, hint)
             data = {name: z[name] for name in sizes if name != "metadata"}
     except PolicyFileError:
         raise
@@ -401,12 +425,72 @@ def rebuild_weights(
     return weights
 
 
-def _table_size(meta: Any) -> int | None:
+def _check_sizes(path: Path, meta: Any, sizes: dict[str, int], hint: str) -> None:
+    """Refuse a table array larger than the weights the (validated) metadata declares, before it unpacks."""
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        return  # refused by name once read
     try:
-        size = meta["config"].get("tiles", {}).get("table_size", TileCodingConfig.table_size)
-    except (TypeError, KeyError, AttributeError):
-        return None
-    return size if isinstance(size, int) and not isinstance(size, bool) else None
+        tiles = check_config(meta.get("config"))
+    except (ConfigError, ValueError) as exc:
+        raise PolicyFileError(
+            f"{path}: its config is not a valid run configuration ({exc}); {hint}"
+        ) from None
+    table = min(tiles.table_size, MAX_TABLE_SIZE)
+    declared = meta.get("changed_weights", table) if "weights" not in sizes else table
+    if not (_int(declared) and 0 <= declared <= table):
+        raise PolicyFileError(
+            f"{path}: metadata changed_weights {declared!r} is not a count in [0, {tiles.table_size}] "
+            f"(the table size); {hint}"
+        )
+    what = "weights of the table" if "weights" in sizes else "changed weights its metadata declares"
+    for name, per_weight in BYTES_PER_WEIGHT.items():
+        if sizes.get(name, 0) > per_weight * declared + NPY_HEADER_BYTES:
+            raise PolicyFileError(
+                f"{path}: member {name} unpacks to {sizes[name]} bytes, more than the {declared} {what} "
+                "need (corrupt or hostile file)"
+            )
+
+
+def check_config(config: Any) -> TileCodingConfig:
+    """Raise :class:`ConfigError` unless ``config`` is a valid run configuration; its tile coding.
+
+    The keys are a ``RunConfig``'s (the task's settings and :data:`RUN_KEYS`), each
+    checked as a ``RunConfig`` checks it, so a policy file's config is one that
+    ``metawalker learn`` could have run. (``RunConfig`` itself lives in a later room.)
+    """
+    if not isinstance(config, dict):
+        raise ConfigError(f"policy.config: expected a table, got {config!r}")
+    learner = config.get("learner", {})
+    if isinstance(learner, dict) and "torque_limit_nm" in learner:  # the older files' place for it
+        learner = {k: v for k, v in learner.items() if k != "torque_limit_nm"}
+    task_keys = setting_docs(TaskSpec)
+    unknown = sorted(set(config) - set(task_keys) - set(RUN_KEYS))
+    if unknown:
+        known = ", ".join(sorted((*task_keys, *RUN_KEYS)))
+        raise ConfigError(f"policy.config.{unknown[0]}: unknown key (known keys: {known})")
+    from_dict(TaskSpec, {k: v for k, v in config.items() if k in task_keys}, "policy.config")
+    from_dict(LearnerParams, learner, "policy.config.learner")
+    seed = config.get("seed")
+    if not _int(seed):
+        raise ConfigError(f"policy.config.seed: expected an integer, got {seed!r}")
+    if not 0 <= seed < 2**63:
+        raise ConfigError(f"policy.config.seed: must be an integer in [0, 2^63), got {seed}")
+    try:
+        require_range("minutes", config.get("minutes", 60.0), 0.0, MAX_MINUTES, "min", low_open=True)
+    except ValueError as exc:
+        raise ConfigError(f"policy.config.{exc}") from None
+    test_every = config.get("test_every", 20)
+    if not (_int(test_every) and test_every >= 1):
+        raise ConfigError(f"policy.config.test_every: must be an integer >= 1, got {test_every!r}")
+    if config.get("randomize", "none") not in RANDOMIZE:
+        raise ConfigError(
+            f"policy.config.randomize: must be one of {', '.join(RANDOMIZE)}, got {config['randomize']!r}"
+        )
+    if not isinstance(config.get("terrain_changes", []), list):
+        raise ConfigError(
+            f"policy.config.terrain_changes: expected a list, got {config['terrain_changes']!r}"
+        )
+    return from_dict(TileCodingConfig, config.get("tiles", {}), "policy.config.tiles")
 
 
 def check_arrays(meta: dict[str, Any], data: dict[str, np.ndarray]) -> None:
@@ -466,6 +550,12 @@ def coder_from_arrays(meta: dict[str, Any], data: dict[str, np.ndarray]) -> Tile
     for name, shape in shapes.items():
         if data[name].shape != shape:
             raise ValueError(f"{name} has shape {data[name].shape}, expected {shape}")
+    for name, own in (("coder_lows", coder.lows), ("coder_inv_widths", coder.inv_widths)):
+        if not np.array_equal(data[name], own):
+            raise ValueError(
+                f"{name} differ from the ranges config.tiles.state_ranges, tile counts and actions give "
+                f"({data[name].tolist()} against {own.tolist()})"
+            )
     coder.lows = data["coder_lows"]
     coder.inv_widths = data["coder_inv_widths"]
     coder.offsets = data["coder_offsets"]

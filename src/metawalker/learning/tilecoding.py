@@ -61,6 +61,10 @@ by about 10 % and widened to include slow and standing states.
 """
 
 
+MAX_TABLE_SIZE = 2**28
+"""The largest weight table (weights): 2 GiB of float64."""
+
+
 @dataclass(frozen=True)
 class TileCodingConfig:
     """Shape of the tile coder.
@@ -93,7 +97,7 @@ class TileCodingConfig:
                 raise FieldError(f"state_tiles[{i}]", f"must be >= 1, got {n}")
         if self.action_tiles < 1:
             raise FieldError("action_tiles", f"must be >= 1, got {self.action_tiles}")
-        if not 1024 <= self.table_size <= 2**28:
+        if not 1024 <= self.table_size <= MAX_TABLE_SIZE:
             raise FieldError("table_size", f"must be in [1024, 2^28], got {self.table_size}")
 
     @property

@@ -108,6 +108,8 @@ GAIT_SETTINGS = {
 }
 """The robot-logic settings that are run settings: ``{name: (largest value, unit)}``, each in
 [0, largest]; the rest of :class:`~metawalker.robot.logic.GaitLogic` keeps its defaults."""
+MAX_MINUTES = 100_000.0
+"""The longest learning session (simulated minutes, about 69 days): hours of wall time already."""
 MAX_REWARD = 1e6
 """The largest reward per footstep of the walk problem, in magnitude."""
 
