@@ -127,7 +127,13 @@ def test_learn_writes_its_folder_and_prints_json(tmp_path: Path, capsys: pytest.
     summary = json.loads(capsys.readouterr().out)
     assert summary["problem"] == "walk" and summary["seed"] == 9
     assert "first_walk_minutes" in summary
-    assert {p.name for p in out.iterdir()} == {"config.json", "curve.csv", "policy.npz", "summary.json"}
+    assert {p.name for p in out.iterdir()} == {
+        ".metawalker",
+        "config.json",
+        "curve.csv",
+        "policy.npz",
+        "summary.json",
+    }
     # ... and learning can continue from its policy.
     more = tmp_path / "more"
     assert (

@@ -222,7 +222,7 @@ def test_learn_out_onto_an_existing_folder_refuses_and_replaces_whole_or_not_at_
     # Replaced and done: the new folder whole, nothing of the old one.
     monkeypatch.setattr(metawalker.runs, "learn", _fake_learn({"config.json": "new", "summary.json": "new"}))
     assert cli.main([*argv, "--force", "--json"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["config.json", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == [".metawalker", "config.json", "summary.json"]
     assert (out / "summary.json").read_text() == "new"
     assert [p.name for p in tmp_path.iterdir()] == ["run"]
 
@@ -297,3 +297,76 @@ def test_local_and_ray_style_writes_give_the_same_file_modes(tmp_path: Path) -> 
     store.write_files("a", {"task.json": b"{}", "curve.csv": b"x\n"})
     modes = {stat.S_IMODE(p.stat().st_mode) for p in (store.runs / "a").iterdir()}
     assert len(modes) == 1 and modes != {0o600}
+
+
+# --------------------------------------------------------------------------- issue 27, item 2: learn --out
+_HOLD_LEARN_FOLDER = """
+import sys, time
+from pathlib import Path
+from metawalker.io.store import staged_folder
+with staged_folder(sys.argv[1]) as build:
+    (Path(build) / "summary.json").write_text("first")
+    print("held", flush=True)
+    sys.stdin.readline()
+"""
+
+
+def test_two_learns_into_one_new_folder_cannot_both_write_it(tmp_path: Path, monkeypatch, capsys) -> None:
+    import metawalker.runs
+
+    out = tmp_path / "new"
+    first = subprocess.Popen(
+        [sys.executable, "-c", _HOLD_LEARN_FOLDER, str(out)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        env=ENV,
+    )
+    try:
+        assert first.stdout.readline().strip() == "held"
+        monkeypatch.setattr(metawalker.runs, "learn", _fake_learn({"summary.json": "second"}))
+        assert cli.main(["learn", "--minutes", "0.1", "--out", str(out), "--quiet"]) == 2
+        assert f"{out} is in use by pid {first.pid}" in capsys.readouterr().err
+    finally:
+        first.communicate("\n", timeout=60)
+    assert first.returncode == 0 and (out / "summary.json").read_text() == "first"
+    assert cli.main(["learn", "--minutes", "0.1", "--out", str(out), "--quiet"]) == 2  # finished: not empty
+    assert (out / "summary.json").read_text() == "first"
+
+
+def test_learn_force_never_replaces_a_folder_metawalker_did_not_make(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    import metawalker.runs
+
+    monkeypatch.setattr(metawalker.runs, "learn", _fake_learn({"summary.json": "new"}))
+    mine = tmp_path / "thesis"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("mine")
+    assert cli.main(["learn", "--minutes", "0.1", "--out", str(mine), "--force", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "was not made by metawalker learn" in err and err.count("\n") == 1
+    assert [p.name for p in mine.iterdir()] == ["thesis.tex"]
+    monkeypatch.chdir(mine)  # --out . of a foreign folder: refused before learning, not at the swap
+    assert cli.main(["learn", "--minutes", "0.1", "--out", ".", "--force", "--quiet"]) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["thesis"]
+
+
+def test_learn_out_dot_force_replaces_the_learn_folder_one_stands_in(tmp_path: Path, monkeypatch) -> None:
+    import metawalker.runs
+
+    out = tmp_path / "run"
+    monkeypatch.setattr(metawalker.runs, "learn", _fake_learn({"summary.json": "old"}))
+    assert cli.main(["learn", "--minutes", "0.1", "--out", str(out), "--quiet", "--json"]) == 0
+    monkeypatch.chdir(out)
+    monkeypatch.setattr(metawalker.runs, "learn", _fake_learn({"summary.json": "new"}))
+    assert cli.main(["learn", "--minutes", "0.1", "--out", ".", "--force", "--quiet", "--json"]) == 0
+    assert (out / "summary.json").read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no hidden ..tmp-* folder
+
+
+def test_learn_out_empty_is_refused(tmp_path: Path, monkeypatch, capsys) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["learn", "--minutes", "0.1", "--out", "", "--quiet"]) == 2
+    assert "--out needs a folder" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

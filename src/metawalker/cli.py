@@ -641,6 +641,8 @@ def cmd_learn(args: argparse.Namespace) -> int:
     from metawalker.io.policyfile import PolicyFileError, load_policy
     from metawalker.runs import RunConfig, check_coder_fits, learn
 
+    if args.out is not None and not args.out.strip():
+        raise UsageError("metawalker learn: --out needs a folder, got an empty path")
     fields: dict[str, Any] = {"minutes": args.minutes} | _spec_values(args, LEARN_SETTINGS)
     if args.seed is not None:
         fields["seed"] = args.seed
@@ -677,12 +679,13 @@ def cmd_learn(args: argparse.Namespace) -> int:
     if args.from_file:  # not the folder the policy came from: name it by the learning time behind it
         total = t0 / 60.0 + config.minutes
         name += f"-{round(total)}min" if total >= 1.0 else f"-{total:.2g}min"
-    out = Path(args.out) if args.out else Path("runs") / name
-    from metawalker.io.store import NotOurFolderError, check_replaceable, staged_folder
+    out = Path(args.out) if args.out is not None else Path("runs") / name
+    from metawalker.io.store import FolderBusyError, NotOurFolderError, check_replaceable, staged_folder
 
+    refusals = (NotOurFolderError, FolderBusyError, PermissionError)
     try:
         check_replaceable(out, replace=args.force)
-    except (NotOurFolderError, PermissionError) as exc:
+    except refusals as exc:
         raise UsageError(f"metawalker learn: {exc}") from None
     bar = tqdm(
         total=round(config.minutes, 3),
@@ -701,18 +704,21 @@ def cmd_learn(args: argparse.Namespace) -> int:
             )
         bar.update(min(round(minutes - start, 3), bar.total) - bar.n)
 
-    with staged_folder(out, replace=args.force) as build:  # in place whole, or not at all
-        result = learn(
-            config,
-            initial_weights=initial,
-            weights_init=init,
-            initial_learning_time_s=t0,
-            initial_learning_runs=runs0,
-            out_dir=build,
-            progress=progress,
-            origin=origin,
-            coder=coder,
-        )
+    try:
+        with staged_folder(out, replace=args.force) as build:  # in place whole, or not at all
+            result = learn(
+                config,
+                initial_weights=initial,
+                weights_init=init,
+                initial_learning_time_s=t0,
+                initial_learning_runs=runs0,
+                out_dir=build,
+                progress=progress,
+                origin=origin,
+                coder=coder,
+            )
+    except refusals as exc:
+        raise UsageError(f"metawalker learn: {exc}") from None
     bar.close()
     summary = dict(result.summary, out=str(out))
     steps = config.max_footsteps

@@ -220,54 +220,139 @@ def _exchange(a: Path, b: Path) -> bool:
     return rc == 0
 
 
-def check_replaceable(final: str | Path, replace: bool = False) -> None:
-    """Raise unless a folder may be (re)built at ``final``: new, empty, or ``replace`` asked for.
+LEARN_FILES = ("config.json", "curve.csv", "policy.npz", "summary.json")
+"""The files ``metawalker learn`` writes into its folder (besides the marker)."""
 
-    :class:`NotOurFolderError` for a file or a non-empty folder (without
-    ``replace``), ``PermissionError`` if its parent cannot be written.
+
+def _made_by(folder: Path, kind: str) -> bool:
+    """Whether ``folder`` carries the marker of ``kind``, or is a ``learn`` folder written before
+    learn folders were marked (a ``summary.json`` and nothing but :data:`LEARN_FILES`)."""
+    marker = folder / MARKER
+    if marker.is_file():
+        try:
+            data = read_json(marker)
+        except ValueError:
+            return False
+        return isinstance(data, dict) and data.get("kind") == kind
+    names = {p.name for p in folder.iterdir()}
+    return kind == "learn" and "summary.json" in names and names <= set(LEARN_FILES)
+
+
+def _is_empty(folder: Path, kind: str) -> bool:
+    """Nothing in ``folder``, or nothing but the marker of ``kind``."""
+    names = {p.name for p in folder.iterdir()}
+    return names <= {MARKER} and (not names or _made_by(folder, kind))
+
+
+def check_replaceable(final: str | Path, replace: bool = False, kind: str = "learn") -> None:
+    """Raise unless a folder may be (re)built at ``final``: new, empty, or ``replace`` asked for
+    and ``final`` made by metawalker ``kind``.
+
+    :class:`NotOurFolderError` for a file, a non-empty folder (without ``replace``)
+    or a folder that metawalker ``kind`` did not make (even with ``replace``: it
+    is never deleted), ``PermissionError`` if its parent cannot be written.
     """
-    final = Path(final)
+    final = Path(final).resolve()
     if final.exists() and not final.is_dir():
         raise NotOurFolderError(f"{final} is a file, not a folder")
-    if final.is_dir() and any(final.iterdir()) and not replace:
-        raise NotOurFolderError(
-            f"{final} exists and is not empty; choose another folder, or --force to replace it "
-            "(the old one is kept until the new one is complete)"
-        )
+    if final.is_dir() and not _is_empty(final, kind):
+        if not _made_by(final, kind):
+            raise NotOurFolderError(
+                f"{final} is not empty and was not made by metawalker {kind} (no {MARKER} file of a "
+                f"{kind} folder), so it is never replaced; choose a new or empty folder"
+            )
+        if not replace:
+            raise NotOurFolderError(
+                f"{final} exists and is not empty; choose another folder, or --force to replace it "
+                "(the old one is kept until the new one is complete)"
+            )
     final.parent.mkdir(parents=True, exist_ok=True)
     check_writable(final.parent)
 
 
+def _mark(folder: Path, kind: str) -> None:
+    write_json_atomic(
+        folder / MARKER,
+        {"kind": kind, "created": time.strftime("%Y-%m-%d %H:%M:%S"), "metawalker": __version__},
+    )
+
+
 @contextlib.contextmanager
-def staged_folder(final: str | Path, replace: bool = False) -> Iterator[Path]:
+def _dir_lock(folder: Path) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on the folder itself (no lock file in it); refuse at once
+    with a :class:`FolderBusyError` naming the live process that builds it beside it."""
+    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                raise
+            pids = sorted(
+                int(m.group(1))
+                for p in folder.parent.glob(f".{glob_escape(folder.name)}.tmp-*")
+                if (m := re.fullmatch(r".*\.tmp-(\d+)", p.name)) and _pid_alive(int(m.group(1)))
+            )
+            holder = f"pid {pids[0]}" if pids else "another process"
+            raise FolderBusyError(
+                f"{folder} is in use by {holder} (building it); wait for it to finish (or stop it) "
+                "and run again, or choose another folder"
+            ) from None
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def glob_escape(name: str) -> str:
+    """``name`` with glob's special characters quoted."""
+    return re.sub(r"([*?\[])", r"[\1]", name)
+
+
+@contextlib.contextmanager
+def staged_folder(final: str | Path, replace: bool = False, kind: str = "learn") -> Iterator[Path]:
     """A temporary folder beside ``final`` to build it in; put in place whole when the block ends.
 
+    ``final`` is held for the whole block: a new one is created (empty) at
+    once and locked (``flock`` on the folder), so a second process building the
+    same folder is refused with a :class:`FolderBusyError` naming the first.
     An existing non-empty ``final`` raises :class:`NotOurFolderError` unless
-    ``replace``; then the old folder stays untouched until the new one is
-    complete and the two are swapped in one step (``renameat2`` on Linux,
-    else two renames). If the block raises, the temporary folder is removed and
-    ``final`` is as it was.
+    ``replace`` and it is ``kind``'s (:func:`check_replaceable`); then the old
+    folder stays untouched until the new one is complete and the two are
+    swapped in one step (``renameat2`` on Linux, else two renames). The new
+    folder carries the marker of ``kind``. If the block raises, the temporary
+    folder is removed and ``final`` is as it was (a folder created for the
+    block is removed again).
     """
-    final = Path(final)
-    check_replaceable(final, replace)
-    temp = final.parent / f".{final.name}.tmp-{os.getpid()}"
-    if temp.exists():
-        shutil.rmtree(temp)
-    temp.mkdir()
+    final = Path(final).resolve()
+    check_replaceable(final, replace, kind)
+    created = not final.exists()
+    final.mkdir(exist_ok=True)
     try:
-        yield temp
-    except BaseException:
-        shutil.rmtree(temp, ignore_errors=True)
-        raise
-    if final.exists():
-        if not _exchange(temp, final):
-            old = final.parent / f".{final.name}.old-{os.getpid()}"
-            os.replace(final, old)
-            os.replace(temp, final)
-            temp = old
-        shutil.rmtree(temp, ignore_errors=True)  # now the old folder
-    else:
-        os.replace(temp, final)
+        with _dir_lock(final):
+            check_replaceable(final, replace, kind)  # again, now that no other build can change it
+            temp = final.parent / f".{final.name}.tmp-{os.getpid()}"
+            if temp.exists():
+                shutil.rmtree(temp)
+            temp.mkdir()
+            try:
+                yield temp
+                _mark(temp, kind)
+            except BaseException:
+                shutil.rmtree(temp, ignore_errors=True)
+                raise
+            if not final.exists():
+                os.replace(temp, final)
+            elif not _exchange(temp, final):
+                old = final.parent / f".{final.name}.old-{os.getpid()}"
+                os.replace(final, old)
+                os.replace(temp, final)
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                shutil.rmtree(temp, ignore_errors=True)  # now the old folder
+            created = False
+    finally:
+        if created and final.is_dir() and not any(final.iterdir()):
+            final.rmdir()
 
 
 class ResultsStore:
