@@ -9,6 +9,7 @@ on-board runtime's (and, with float64 weights, the simulator's), tick for tick.
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -191,3 +192,58 @@ def test_weights_beyond_half_precision_are_refused(learned: Policy, tmp_path: Pa
     with pytest.raises(ValueError, match="float16"):
         export_c(big, tmp_path, weights="float16")
     assert rounded_weights(big.weights, "float32").max() > 6e4
+
+
+# --------------------------------------------------------------------------- issue 27, item 2
+def test_a_refused_export_writes_nothing(learned: Policy, tmp_path: Path) -> None:
+    out = tmp_path / "c"
+    export_c(learned, out, weights="float64")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    big = Policy(learned.weights * 1e5, learned.coder, learned.metadata)
+    with pytest.raises(ValueError, match="float16"):
+        export_c(big, out, weights="float16")
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_a_header_and_data_of_two_exports_do_not_build_together(learned: Policy, tmp_path: Path) -> None:
+    a, b = tmp_path / "a", tmp_path / "b"
+    export_c(learned, a, weights="float16")
+    export_c(learned, b, weights="float32")
+    header = (a / "metawalker_policy.h").read_text()
+    data = (b / "metawalker_policy.c").read_text()
+    ida = re.search(r"#define MW_EXPORT_ID (0x[0-9a-f]+)", header).group(1)
+    assert ida not in data and "#error" in data and "MW_EXPORT_ID" in data
+
+
+@needs_cc
+def test_a_mixed_export_fails_to_build(learned: Policy, tmp_path: Path) -> None:
+    a, b = tmp_path / "a", tmp_path / "b"
+    export_c(learned, a, weights="float16")
+    export_c(Policy(learned.weights + 1.0, learned.coder, learned.metadata | {"checksum": "f" * 64}), b)
+    (a / "metawalker_policy.c").write_text((b / "metawalker_policy.c").read_text())
+    r = subprocess.run(
+        [CC, "-std=c99", "-w", "-c", "metawalker_policy.c"], cwd=a, capture_output=True, text=True
+    )
+    assert r.returncode != 0 and "different exports" in r.stderr
+
+
+def test_export_never_replaces_a_users_file(learned_policy_file: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "c"
+    out.mkdir()
+    (out / "metawalker_test.c").write_text("int main(void) { return 0; } /* my own */\n")
+    assert main(["export", str(learned_policy_file), "--c", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "metawalker_test.c" in err and "did not write" in err and err.count("\n") == 1
+    assert [p.name for p in out.iterdir()] == ["metawalker_test.c"]
+    assert "my own" in (out / "metawalker_test.c").read_text()
+    again = tmp_path / "again"
+    assert main(["export", str(learned_policy_file), "--c", str(again)]) == 0
+    assert main(["export", str(learned_policy_file), "--c", str(again), "--weights", "float32"]) == 0
+
+
+def test_export_to_an_empty_folder_name_is_refused(
+    learned_policy_file: Path, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["export", str(learned_policy_file), "--c", ""]) == 2
+    assert "--c needs a folder" in capsys.readouterr().err and list(tmp_path.iterdir()) == []

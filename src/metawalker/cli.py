@@ -957,6 +957,8 @@ def cmd_export(args: argparse.Namespace) -> int:
         policy = load_policy(args.policy)
     except PolicyFileError as exc:
         raise UsageError(f"metawalker export: {exc}") from None
+    if not args.c_dir.strip():
+        raise UsageError("metawalker export: --c needs a folder, got an empty path")
     out = Path(args.c_dir)
     if out.exists() and not out.is_dir():
         raise UsageError(f"metawalker export: --c {out} is a file, not a folder")
