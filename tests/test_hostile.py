@@ -370,3 +370,76 @@ def test_learn_out_empty_is_refused(tmp_path: Path, monkeypatch, capsys) -> None
     assert cli.main(["learn", "--minutes", "0.1", "--out", "", "--quiet"]) == 2
     assert "--out needs a folder" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------- issue 27, item 2: onboard --save
+@pytest.fixture(scope="module")
+def fresh_policy_file(tmp_path_factory) -> Path:
+    from recorded_walks import fresh_policy
+
+    return fresh_policy(tmp_path_factory.mktemp("fresh") / "fresh.npz", seed=2)
+
+
+def _onboard(policy: Path, *extra: str) -> list[str]:
+    return ["onboard", "--link", "sim", "--policy", str(policy), "--no-realtime", "--keep-learning", *extra]
+
+
+def test_onboard_save_refuses_an_existing_file_or_a_folder_before_running(
+    fresh_policy_file: Path, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    import metawalker.runtime
+
+    def never(*args, **kwargs):
+        raise AssertionError("ran the robot before refusing --save")
+
+    monkeypatch.setattr(metawalker.runtime, "run_loop", never)
+    mine = tmp_path / "mine.npz"
+    mine.write_bytes(b"my own file")
+    assert cli.main(_onboard(fresh_policy_file, "--save", str(mine))) == 2
+    err = capsys.readouterr().err
+    assert "exists" in err and "--force" in err and err.count("\n") == 1
+    assert mine.read_bytes() == b"my own file"
+    assert cli.main(_onboard(fresh_policy_file, "--save", str(tmp_path))) == 2
+    assert "is a folder" in capsys.readouterr().err
+    assert cli.main(_onboard(fresh_policy_file, "--save", str(tmp_path / "no" / "such" / "p.npz"))) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_onboard_save_force_replaces_and_counts_the_unfinished_episode(
+    fresh_policy_file: Path, tmp_path: Path, capsys
+) -> None:
+    from metawalker.io.policyfile import load_policy
+
+    saved = tmp_path / "p.npz"
+    saved.write_bytes(b"old")
+    assert (
+        cli.main(_onboard(fresh_policy_file, "--seconds", "3", "--save", str(saved), "--force", "--json"))
+        == 0
+    )
+    result = json.loads(capsys.readouterr().out)
+    meta = load_policy(saved).metadata
+    # every control step learned from is counted, the unfinished episode's too (3 s in all)
+    assert meta["learning_time_s"] == pytest.approx(3.0, abs=0.04)
+    assert meta["learning_runs"] == len(result["outcomes"])
+
+
+def test_onboard_ctrl_c_saves_what_was_learned(
+    fresh_policy_file: Path, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    import metawalker.runtime
+    from metawalker.io.policyfile import load_policy
+
+    real = metawalker.runtime.run_loop
+
+    def interrupted(*args, **kwargs):
+        def stop(report):
+            if report.time_s >= 2.0:
+                raise KeyboardInterrupt
+
+        return real(*args, **{**kwargs, "on_second": stop})
+
+    monkeypatch.setattr(metawalker.runtime, "run_loop", interrupted)
+    saved = tmp_path / "p.npz"
+    assert cli.main(_onboard(fresh_policy_file, "--seconds", "20", "--save", str(saved), "--json")) == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert load_policy(saved).metadata["learning_time_s"] == pytest.approx(2.0, abs=0.04)

@@ -992,6 +992,21 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------- onboard
+def _check_save_path(name: str, path: Path, force: bool) -> None:
+    """Refuse a ``--save`` path before the run: a folder, a missing or unwritable folder, or
+    an existing file without ``--force``."""
+    if not str(path).strip():
+        raise UsageError(f"{name}: --save needs a file name, got an empty path")
+    if path.is_dir():
+        raise UsageError(f"{name}: --save {path} is a folder; give a file name, e.g. {path / 'policy.npz'}")
+    if not path.parent.is_dir():
+        raise UsageError(f"{name}: --save {path}: the folder {path.parent} does not exist")
+    if path.exists() and not force:
+        raise UsageError(f"{name}: --save {path} exists; choose another file, or --force to replace it")
+    if not os.access(path.parent, os.W_OK):
+        raise UsageError(f"{name}: --save {path}: cannot write in {path.parent}")
+
+
 def cmd_onboard(args: argparse.Namespace) -> int:
     from metawalker.io.policyfile import PolicyFileError, load_policy
     from metawalker.runs import RunConfig, make_episode
@@ -999,8 +1014,10 @@ def cmd_onboard(args: argparse.Namespace) -> int:
     from metawalker.sim.link import SimLink
 
     name = "metawalker onboard"
-    if args.save and not args.keep_learning:
+    if args.save is not None and not args.keep_learning:
         raise UsageError(f"{name}: --save needs --keep-learning (a greedy run learns nothing)")
+    if args.save is not None:
+        _check_save_path(name, Path(args.save), args.force)
     try:
         policy = load_policy(args.policy)
     except PolicyFileError as exc:
@@ -1034,6 +1051,17 @@ def cmd_onboard(args: argparse.Namespace) -> int:
 
     try:
         report = run_loop(link, ctl, args.seconds, realtime=args.realtime, on_second=on_second)
+    except KeyboardInterrupt:  # as learn does: keep what was learned
+        if live_tty:
+            print(file=live)
+        if args.save is None:
+            raise
+        saved = ctl.save(args.save)
+        print(
+            f"{name}: interrupted after {ctl.learning_time_s_so_far:.1f} s of learning; saved {saved}",
+            file=sys.stderr,
+        )
+        return 130
     finally:
         link.close()
     if live_tty:
@@ -1297,6 +1325,7 @@ def build_parser() -> argparse.ArgumentParser:
     ob.add_argument(
         "--save", metavar="FILE", default=None, help="with --keep-learning: write the policy here"
     )
+    ob.add_argument("--force", action="store_true", help="let --save replace an existing file")
     ob.add_argument("--seed", type=int, default=None, help="exploration seed (default: the policy's)")
     ob.add_argument(
         "--seconds", type=_positive_float("--seconds", MAX_EPISODE_S), default=20.0, help="robot time (s)"

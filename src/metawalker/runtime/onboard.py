@@ -465,17 +465,25 @@ class OnboardController:
         """The exploration rate now (0 when greedy)."""
         if self.agent is None:
             return 0.0
-        return self._eps0 * self._decay ** (self.learning_time_s + self._steps * self.control_dt_s)
+        return self._eps0 * self._decay**self.learning_time_s_so_far
+
+    @property
+    def learning_time_s_so_far(self) -> float:
+        """Learning time behind the weights now (s): the finished episodes' and the control steps
+        of the episode under way."""
+        under_way = self._started and self._outcome is None
+        return self.learning_time_s + (self._steps * self.control_dt_s if under_way else 0.0)
 
     def save(self, path: str | Path) -> Path:
-        """Write the weights learned on board as a policy file (atomically), with learning time and runs."""
+        """Write the weights learned on board as a policy file (atomically), with learning time (that
+        of the episode under way included) and runs."""
         if self.agent is None:
             raise RuntimeError("nothing was learned: save a controller made with keep_learning=True")
         return save_policy(
             path,
             self.agent,
             self.policy.config,
-            learning_time_s=self.learning_time_s,
+            learning_time_s=self.learning_time_s_so_far,
             learning_runs=self.learning_runs,
             summary=self.policy.metadata.get("summary"),
         )
