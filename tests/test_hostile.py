@@ -186,8 +186,61 @@ def test_a_sweep_into_a_folder_of_user_files_is_refused_and_touches_nothing(tmp_
     assert (out / "manifest.json").read_text() == "my manifest"
     with pytest.raises(NotOurFolderError):
         claim_folder(out, "results")
+    with pytest.raises(NotOurFolderError, match=r"manifest\.json"):  # a sweep would write its own
+        claim_folder(out, "results", force=True)
+    (out / "manifest.json").unlink()
     claim_folder(out, "results", force=True)  # adopting keeps every file
     assert notes.read_text() == "mine"
+
+
+# --------------------------------------------------------------------------- issue 27, item 2: adopt, report
+@pytest.mark.parametrize(
+    ("name", "text"),
+    [
+        ("report/report.md", "# my own report\n"),
+        ("report/results.json", "[1, 2]"),
+        ("manifest.json", '{"mine": true}'),
+    ],
+)
+def test_adopting_a_folder_refuses_what_the_sweep_would_replace(tmp_path: Path, name: str, text: str) -> None:
+    out = tmp_path / "mine"
+    (out / "report").mkdir(parents=True)
+    (out / name).write_text(text)
+    with pytest.raises(NotOurFolderError, match=rf"{name}.*never replaced"):
+        claim_folder(out, "results", force=True)
+    assert (out / name).read_text() == text and not (out / ".metawalker").exists()
+
+
+def test_the_report_never_replaces_a_report_md_it_did_not_write(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    run_sweep(
+        plan([_tiny(tmp_path, seeds=1, minutes=0.05)], "default")[0], out, LocalBackend(1), progress=False
+    )
+    (out / "manifest.json").write_text(json.dumps({"experiments": []}))
+    (out / "report").mkdir(exist_ok=True)
+    (out / "report" / "report.md").write_text("my notes\n")
+    with pytest.raises(NotOurFolderError, match=r"report\.md"):
+        build_report(out)
+    assert (out / "report" / "report.md").read_text() == "my notes\n"
+
+
+def test_report_says_on_the_terminal_which_runs_it_quarantined(tmp_path: Path, capsys) -> None:
+    tasks, _ = plan([_tiny(tmp_path, seeds=1, minutes=0.05)], "default")
+    out = tmp_path / "out"
+    run_sweep(tasks, out, LocalBackend(1), progress=False)
+    (out / "manifest.json").write_text(json.dumps({"experiments": []}))
+    run = next(iter(ResultsStore(out).finished()))
+    with open(out / "runs" / run / "curve.csv", "a") as fh:
+        fh.write("garbage\n")
+    assert cli.main(["report", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert f"run {run} is corrupt" in err and "curve.csv" in err and "quarantine/" in err
+
+
+def test_report_of_a_missing_folder_says_so(tmp_path: Path, capsys) -> None:
+    assert cli.main(["report", str(tmp_path / "nonexistent")]) == 2
+    err = capsys.readouterr().err
+    assert "does not exist" in err and "manifest" not in err
 
 
 def _fake_learn(files: dict[str, str], fail: bool = False):

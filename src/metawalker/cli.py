@@ -853,11 +853,16 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
+    from metawalker.io.store import FolderBusyError, NotOurFolderError
     from metawalker.pipeline import write_report
 
+    def notify(line: str) -> None:
+        print(f"metawalker report: {line}", file=sys.stderr, flush=True)
+
+    workers = args.workers or os.cpu_count() or 1
     try:
-        path = write_report(args.results, workers=args.workers or os.cpu_count() or 1, progress=True)
-    except FileNotFoundError as exc:
+        path = write_report(args.results, workers=workers, progress=True, notify=notify)
+    except (FileNotFoundError, NotOurFolderError, FolderBusyError) as exc:
         raise UsageError(f"metawalker report: {exc}") from None
     print(f"report: {path}")
     return 0

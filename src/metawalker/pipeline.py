@@ -190,14 +190,17 @@ def retest_on_verdict_floors(out: Path, *, workers: int = 1, progress: bool = Fa
     return _run_jobs(jobs, "verdict floors", "controller", workers, progress)
 
 
-def write_report(out: str | Path, *, workers: int = 1, progress: bool = False) -> Path:
+def write_report(
+    out: str | Path, *, workers: int = 1, progress: bool = False, notify: Callable[[str], None] | None = None
+) -> Path:
     """Evaluate the pending download candidates, test the robustness runs on their verdict floors,
-    then (re)write the report of ``out``."""
+    then (re)write the report of ``out``; ``notify`` is told of corrupt runs (one line each)."""
     out = Path(out)
     if (out / "manifest.json").is_file():
+        check_runs(ResultsStore(out), notify)  # first, so that the corrupt runs are told of once
         evaluate_candidates(out, workers=workers, progress=progress)
         retest_on_verdict_floors(out, workers=workers, progress=progress)
-    return build_report(out)
+    return build_report(out, notify)
 
 
 def paper_paths(config_dir: Path | None = None) -> list[Path]:

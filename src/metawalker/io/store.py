@@ -112,13 +112,50 @@ def check_writable(folder: Path) -> None:
         raise PermissionError(f"cannot write in {folder}: {exc.strerror or exc}") from None
 
 
+def _is_manifest(text: str) -> bool:
+    data = json.loads(text)
+    return isinstance(data, dict) and isinstance(data.get("experiments"), list)
+
+
+def _is_results(text: str) -> bool:
+    return isinstance(json.loads(text), dict)
+
+
+REPORT_TITLE = "# metawalker "
+"""How every report.md metawalker writes begins."""
+WRITTEN_BY_SWEEPS = {
+    "manifest.json": _is_manifest,
+    "report/report.md": lambda text: text.startswith(REPORT_TITLE),
+    "report/results.json": _is_results,
+}
+"""The files of fixed name a sweep and its report write, each with a test that an existing one is
+metawalker's (else adopting the folder would replace a file of the user's)."""
+
+
+def check_ours(path: Path, name: str) -> None:
+    """Raise :class:`NotOurFolderError` if ``path`` exists and is not the metawalker file ``name``
+    (a key of :data:`WRITTEN_BY_SWEEPS`)."""
+    if not path.is_file():
+        return
+    try:
+        ours = WRITTEN_BY_SWEEPS[name](path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        ours = False
+    if not ours:
+        raise NotOurFolderError(
+            f"{path} is not a file metawalker wrote, and a sweep or report would write its own {name} "
+            "there: it is never replaced; move it away or choose another folder"
+        )
+
+
 def claim_folder(root: str | Path, kind: str, force: bool = False) -> Path:
     """Make ``root`` metawalker's, or check that it is.
 
     A missing or empty folder is created and marked; a folder with the marker
     of the same ``kind`` is accepted; any other non-empty folder raises
     :class:`NotOurFolderError` unless ``force`` (then it is adopted: marked,
-    and nothing in it deleted).
+    and nothing in it deleted or replaced: a folder holding a file of the
+    user's where a sweep writes its own, :data:`WRITTEN_BY_SWEEPS`, is refused).
     """
     root = Path(root)
     marker = root / MARKER
@@ -145,6 +182,8 @@ def claim_folder(root: str | Path, kind: str, force: bool = False) -> Path:
                 f"{root} is not empty and was not made by metawalker (no {MARKER} file); "
                 "choose a new or empty folder, or --force to adopt it (nothing in it is deleted)"
             )
+        for name in WRITTEN_BY_SWEEPS:
+            check_ours(root / name, name)
     root.mkdir(parents=True, exist_ok=True)
     check_writable(root)
     write_json_atomic(

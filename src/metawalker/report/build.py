@@ -12,6 +12,7 @@ from __future__ import annotations
 import platform
 import shutil
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +26,7 @@ from metawalker.experiments.config import REPORT_SECTIONS
 from metawalker.experiments.floors import kept_outcomes, verdict_floors_of
 from metawalker.experiments.transfer import cached_candidate, candidate_settings
 from metawalker.io.files import read_json, write_json_atomic, write_text_atomic
-from metawalker.io.store import FolderBusyError, ResultsStore, folder_lock
+from metawalker.io.store import FolderBusyError, ResultsStore, check_ours, folder_lock
 from metawalker.report import analysis, paper, plots
 from metawalker.report.stats import Interval, wilson_interval
 
@@ -635,10 +636,11 @@ def versions() -> dict[str, str]:
     }
 
 
-def check_runs(store: ResultsStore) -> dict[str, list[str]]:
+def check_runs(store: ResultsStore, notify: Callable[[str], None] | None = None) -> dict[str, list[str]]:
     """Verify every finished run; move the corrupt ones to ``quarantine/`` if no sweep holds the folder.
 
-    Returns the corrupt runs with their problems (each names its file).
+    Returns the corrupt runs with their problems (each names its file); ``notify`` is
+    told of each in one line (which run, why, where it went).
     """
     corrupt = store.verify_all()
     if not corrupt:
@@ -646,15 +648,30 @@ def check_runs(store: ResultsStore) -> dict[str, list[str]]:
     try:
         with folder_lock(store.root):
             for run_id, problems in corrupt.items():
-                store.quarantine(run_id, problems)
+                moved = store.quarantine(run_id, problems)
+                if notify is not None:
+                    where = moved.relative_to(store.root)
+                    notify(f"run {run_id} is corrupt ({'; '.join(problems)}): moved to {where}/")
     except FolderBusyError:
-        pass  # a live sweep owns the folder: it quarantines them itself when it next starts
+        if notify is not None:  # a live sweep owns the folder: it quarantines them when it next starts
+            for run_id, problems in corrupt.items():
+                notify(f"run {run_id} is corrupt ({'; '.join(problems)}): counted as missing")
     return corrupt
 
 
-def build_report(out: str | Path) -> Path:
-    """Write ``report/report.md`` (and figures, ``best/``) for the results folder ``out``."""
+def build_report(out: str | Path, notify: Callable[[str], None] | None = None) -> Path:
+    """Write ``report/report.md`` (and figures, ``best/``) for the results folder ``out``.
+
+    :param notify: told, one line each, of the corrupt runs found (and quarantined).
+    """
     out = Path(out)
+    if not out.is_dir():
+        raise FileNotFoundError(
+            f"{out} does not exist or is not a folder: give the results folder of a 'metawalker "
+            "reproduce' or 'metawalker sweep'"
+        )
+    check_ours(out / "report" / "report.md", "report/report.md")
+    check_ours(out / "report" / "results.json", "report/results.json")
     manifest_path = out / "manifest.json"
     if not manifest_path.is_file():
         raise FileNotFoundError(
@@ -666,7 +683,7 @@ def build_report(out: str | Path) -> Path:
             f"{manifest_path}: not a metawalker manifest (expected an object with 'experiments')"
         )
     store = ResultsStore(out)
-    corrupt = check_runs(store)
+    corrupt = check_runs(store, notify)
     rep = _Report(out)
     rep.add(f"# metawalker reproduction report ({manifest.get('mode', '?')})\n")
     rep.add(
