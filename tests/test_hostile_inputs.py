@@ -33,6 +33,9 @@ def _error(argv: list[str], capsys) -> tuple[int, str]:
     return status, capsys.readouterr().err
 
 
+_X = '[experiment]\nname = "x"\n'
+
+
 # --------------------------------------------------------------------------- 4. ranges
 @pytest.mark.parametrize(
     ("argv", "needle"),
@@ -94,6 +97,26 @@ def test_set_overrides_are_range_checked(tmp_path: Path, override, needle: str) 
         ("experiment = 5\n", "x.toml: experiment: expected a table [experiment], got 5"),
         ('[experiment]\nname = "x"\n[run]\nminutes = 1e308\n', "x.toml: run.minutes: must be in (0, 100000]"),
         ('[experiment]\nname = "x"\n[run]\ntorque_limit_nm = inf\n', "run.torque_limit_nm: must be in"),
+        # issue 27, items 3 and 4: hung or passed before
+        (
+            _X + "[run.learner]\nn_actions = 100000000\n",
+            "run.learner.n_actions: must be in [2, 1000], got 100000000",
+        ),
+        (
+            _X + "[run.tiles]\nstate_tiles = [1000000000000, 5, 5, 5, 5, 5]\n",
+            "run.tiles.state_tiles[0]: must be in",
+        ),
+        (
+            _X + "[run.tiles]\nstate_tiles = [1e12, 5, 5, 5, 5, 5]\n",
+            "run.tiles.state_tiles[0]: expected an integer",
+        ),
+        (
+            _X + "[run.tiles]\naction_tiles = 100000000000000000\n",
+            "run.tiles.action_tiles: must be in [1, 1000]",
+        ),
+        (_X + "[run.tiles]\naction_tiles = 1e17\n", "run.tiles.action_tiles: expected an integer"),
+        (_X + "[run.learner]\ninit_high = inf\n", "run.learner.init_high: must be a finite number"),
+        (_X + "[run.learner]\ninit_low = -inf\n", "run.learner.init_low: must be a finite number"),
     ],
 )
 def test_toml_values_are_range_and_type_checked(tmp_path: Path, text: str, needle: str) -> None:
@@ -207,3 +230,44 @@ def test_policy_rate_mismatch_is_refused_unless_forced(tmp_path: Path, capsys) -
     assert status == 2 and "learned at control_hz = 25, not 10" in err and "--force-rate" in err
     status, err = _error([*argv, "--force-rate"], capsys)
     assert status == 0 and "warning: the policy was learned at control_hz = 25" in err
+
+
+# --------------------------------------------------------------------------- issue 27, items 3-5
+_ONBOARD = ["onboard", "--link", "sim", "--policy", "p.npz"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["analyze", "footfall", "--floors", "1000000000"], "--floors must be in [1, 10000], got 1000000000"),
+        ([*_ONBOARD, "--delay-ms", "1e300"], "--delay-ms must be in [0, 1000] ms, got 1e300"),
+        ([*_ONBOARD, "--noise", "1e300"], "--noise must be in [0, 1] rad and rad/s, got 1e300"),
+        ([*_ONBOARD, "--noise", "1e308"], "--noise must be in [0, 1]"),
+        ([*_ONBOARD, "--noise-seed", "-1"], "--noise-seed must be an integer in [0, 2^63 - 1], got -1"),
+        ([*_ONBOARD, "--seed", "2e3"], "--seed must be an integer in [0, 2^63 - 1], got '2e3'"),
+        (["learn", "--seed", "-1"], "--seed must be an integer in [0, 2^63 - 1], got -1"),
+        (
+            ["analyze", "footfall", "--eval-seed", "99999999999999999999999"],
+            "--eval-seed must be an integer in [0, 2^63 - 1]",
+        ),
+        (["transfer", "--pd", "--seed", "-3"], "--seed must be an integer in [0, 2^63 - 1]"),
+        (["transfer", "--pd", "--conditions", ""], "--conditions needs at least one name, got ''"),
+        (["transfer", "--pd", "--conditions", " , "], "--conditions needs at least one name"),
+        (["transfer", "--pd", "--conditions", "mix,mix"], "--conditions names one twice: 'mix,mix'"),
+        (
+            ["transfer", "--pd", "--set", "delay_ms=1", "--set", "delay_ms=2"],
+            "--set delay_ms is given twice",
+        ),
+        (["model", "--xml", "-", "--torque-limit-nm", "1e9"], "--torque-limit-nm: must be in (0, 100] N m"),
+        (["model", "--xml", "-", "--torque-limit-nm", "nan"], "--torque-limit-nm must be > 0, got nan"),
+    ],
+)
+def test_values_accepted_before_get_a_named_range(argv: list[str], needle: str, capsys) -> None:
+    status, err = _error(argv, capsys)
+    assert status == 2, err
+    assert needle in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_duplicate_set_keys_of_a_sweep_are_refused(tmp_path: Path, capsys) -> None:
+    status, err = _error(["sweep", str(_tiny(tmp_path)), "--set", "seeds=1", "--set", "seeds=2"], capsys)
+    assert status == 2 and "--set seeds is given twice" in err

@@ -45,16 +45,17 @@ def _positive_float(name: str, maximum: float = math.inf, minimum: float = 0.0) 
     return parse
 
 
-def _non_negative_float(name: str) -> Callable[[str], float]:
-    """An argparse type: a finite number >= 0."""
+def _non_negative_float(name: str, maximum: float = math.inf, unit: str = "") -> Callable[[str], float]:
+    """An argparse type: a finite number in [0, maximum] (of ``unit``)."""
 
     def parse(text: str) -> float:
         try:
             value = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (math.isfinite(value) and value >= 0):
-            raise argparse.ArgumentTypeError(f"{name} must be >= 0, got {text}")
+        if not (math.isfinite(value) and 0 <= value <= maximum):
+            allowed = ">= 0" if math.isinf(maximum) else f"in [0, {maximum:g}]{' ' + unit if unit else ''}"
+            raise argparse.ArgumentTypeError(f"{name} must be {allowed}, got {text}")
         return value
 
     return parse
@@ -78,6 +79,30 @@ def _int_at_least(name: str, minimum: int, maximum: int | None = None) -> Callab
 
 def _nonneg_int(name: str) -> Callable[[str], int]:
     return _int_at_least(name, 0)
+
+
+MAX_DELAY_MS = 1000.0
+"""The longest on-board control delay (ms): about two of Meta's steps; the transfer study's reach 20 ms."""
+MAX_NOISE = 1.0
+"""The largest on-board encoder noise (rad, rad/s): already wider than the leg angles' whole range."""
+MAX_SEED = 2**63 - 1
+"""The largest seed (NumPy's seeds and the run ids take 63 bits)."""
+
+
+def _seed(name: str) -> Callable[[str], int]:
+    """An argparse type: a seed, an integer in [0, 2^63 - 1]."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = -1
+            text = repr(text)
+        if not 0 <= value <= MAX_SEED:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer in [0, 2^63 - 1], got {text}")
+        return value
+
+    return parse
 
 
 def _positive_int(name: str) -> Callable[[str], int]:
@@ -507,6 +532,33 @@ def _finite(obj: Any) -> Any:
 
 
 # --------------------------------------------------------------------------- transfer
+def _names(text: str, option: str, command: str) -> list[str]:
+    """A comma-separated list of names: at least one, none twice."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise UsageError(f"metawalker {command}: {option} needs at least one name, got {text!r}")
+    if len(set(names)) != len(names):
+        raise UsageError(f"metawalker {command}: {option} names one twice: {text!r}")
+    return names
+
+
+def _set_items(items: list[str] | None, command: str) -> list[tuple[str, str]]:
+    """``--set KEY=VALUE`` items as (key, value text); each key at most once."""
+    pairs: dict[str, str] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise UsageError(f"metawalker {command}: --set needs KEY=VALUE, got {item!r}")
+        if key in pairs:
+            raise UsageError(
+                f"metawalker {command}: --set {key} is given twice ({key}={pairs[key]} and {item}); "
+                "give it once"
+            )
+        pairs[key] = value
+    return list(pairs.items())
+
+
 def _perturbation_overrides(items: list[str] | None, command: str) -> dict[str, Any]:
     """``--set KEY=VALUE`` items as :class:`Perturbations` fields (TOML values; a number for a range)."""
     import tomllib
@@ -516,11 +568,7 @@ def _perturbation_overrides(items: list[str] | None, command: str) -> dict[str, 
     known = perturbation_fields()
     ranges = {"delay_ms", "motor_lag_ms", "friction_scale"}
     out: dict[str, Any] = {}
-    for item in items or []:
-        key, sep, value = item.partition("=")
-        key = key.strip()
-        if not sep or not key:
-            raise UsageError(f"metawalker {command}: --set needs KEY=VALUE, got {item!r}")
+    for key, value in _set_items(items, command):
         if key not in known:
             raise UsageError(
                 f"metawalker {command}: --set {key}: unknown perturbation (known: {', '.join(known)})"
@@ -561,7 +609,7 @@ def cmd_transfer(args: argparse.Namespace) -> int:
         controllers.append(("pd", PDController(), TaskSpec()))
     overrides = _perturbation_overrides(args.set, "transfer")
     conditions = (
-        tuple(c.strip() for c in args.conditions.split(",") if c.strip()) if args.conditions else None
+        tuple(_names(args.conditions, "--conditions", "transfer")) if args.conditions is not None else None
     )
     try:
         mix = from_dict(Perturbations, to_dict(MIX) | overrides, "perturbations")
@@ -764,14 +812,11 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     import tomllib
 
     out: dict[str, Any] = {}
-    for item in args.set or []:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise UsageError(f"metawalker {args.command}: --set needs KEY=VALUE, got {item!r}")
+    for key, value in _set_items(args.set, args.command):
         try:
-            out[key.strip()] = tomllib.loads(f"v = {value}")["v"]
+            out[key] = tomllib.loads(f"v = {value}")["v"]
         except tomllib.TOMLDecodeError:
-            out[key.strip()] = value
+            out[key] = value
     return out
 
 
@@ -872,15 +917,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from metawalker.experiments.compare import ALGORITHMS
     from metawalker.pipeline import run_compare
 
-    algos = [a.strip() for a in args.algos.split(",") if a.strip()]
-    problems = [p.strip() for p in args.problems.split(",") if p.strip()]
-    for option, items in (("--algos", algos), ("--problems", problems)):
-        if not items:
-            raise UsageError(
-                f"metawalker compare: {option} needs at least one name, got {getattr(args, option[2:])!r}"
-            )
-        if len(set(items)) != len(items):
-            raise UsageError(f"metawalker compare: {option} names one twice: {getattr(args, option[2:])!r}")
+    algos = _names(args.algos, "--algos", "compare")
+    problems = _names(args.problems, "--problems", "compare")
     for a in algos:
         if a not in ALGORITHMS:
             raise UsageError(f"metawalker compare: unknown algorithm {a!r}: use {', '.join(ALGORITHMS)}")
@@ -929,6 +967,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_model(args: argparse.Namespace) -> int:
     from metawalker.robot.mjcf import SimOptions, build_mjcf
     from metawalker.robot.terrain import parse_terrain
+    from metawalker.task.spec import MAX_TORQUE_NM, require_range
+
+    if args.torque_limit_nm is not None:
+        try:
+            require_range("--torque-limit-nm", args.torque_limit_nm, 0.0, MAX_TORQUE_NM, "N m", low_open=True)
+        except ValueError as exc:
+            raise UsageError(f"metawalker model: {exc}") from None
 
     xml = build_mjcf(
         terrain=args.terrain or parse_terrain("flat"),
@@ -1136,6 +1181,7 @@ def _hz(args: argparse.Namespace) -> dict[str, float]:
 # --------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``metawalker`` command."""
+    from metawalker.experiments.config import MAX_EVAL_FLOORS
     from metawalker.runs import MAX_MINUTES, RANDOMIZE
     from metawalker.runtime.cexport import DEFAULT_WEIGHTS, WEIGHT_TYPES
     from metawalker.task.spec import MAX_EPISODE_S, MIN_CONTROL_HZ
@@ -1164,7 +1210,7 @@ def build_parser() -> argparse.ArgumentParser:
     lp = sub.add_parser("learn", help="learn a controller with Watkins' Q(lambda)")
     lp.add_argument(
         "--seed",
-        type=_nonneg_int("seed"),
+        type=_seed("--seed"),
         default=None,
         help="seed of the weights, exploration and floors (default: the --from policy's, else 0)",
     )
@@ -1295,11 +1341,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--terrain", type=_terrain, default=_terrain("tiles:1"), help="flat or tiles:H_CM (default: tiles:1)"
     )
     ff.add_argument(
-        "--floors", type=_positive_int("--floors"), default=20, help="evaluation floors (default: 20)"
+        "--floors",
+        type=_int_at_least("--floors", 1, MAX_EVAL_FLOORS),
+        default=20,
+        help="evaluation floors (default: 20)",
     )
     ff.add_argument(
         "--eval-seed",
-        type=int,
+        type=_seed("--eval-seed"),
         default=1000,
         help="seed of the evaluation floors (default: 1000, the report's)",
     )
@@ -1331,7 +1380,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--save", metavar="FILE", default=None, help="with --keep-learning: write the policy here"
     )
     ob.add_argument("--force", action="store_true", help="let --save replace an existing file")
-    ob.add_argument("--seed", type=int, default=None, help="exploration seed (default: the policy's)")
+    ob.add_argument(
+        "--seed", type=_seed("--seed"), default=None, help="exploration seed (default: the policy's)"
+    )
     ob.add_argument(
         "--seconds", type=_positive_float("--seconds", MAX_EPISODE_S), default=20.0, help="robot time (s)"
     )
@@ -1343,18 +1394,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ob.add_argument(
         "--delay-ms",
-        type=_non_negative_float("--delay-ms"),
+        type=_non_negative_float("--delay-ms", MAX_DELAY_MS, "ms"),
         default=0.0,
         help="control delay, whole ticks (ms)",
     )
     ob.add_argument(
         "--noise",
-        type=_non_negative_float("--noise"),
+        type=_non_negative_float("--noise", MAX_NOISE, "rad and rad/s"),
         default=0.0,
         metavar="SIGMA",
         help="Gaussian noise on every encoder angle (rad) and rate (rad/s)",
     )
-    ob.add_argument("--noise-seed", type=int, default=0, help="seed of the sensor noise")
+    ob.add_argument("--noise-seed", type=_seed("--noise-seed"), default=0, help="seed of the sensor noise")
     ob.add_argument("--json", action="store_true", help="print one JSON object (live lines go to stderr)")
     ob.set_defaults(func=cmd_onboard)
 
@@ -1371,9 +1422,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=100,
         help="episodes per perturbed condition (default 100; the nominal robot gets one)",
     )
-    tr.add_argument(
-        "--seed", type=_nonneg_int("--seed"), default=0, help="seed of the drawn robots (default 0)"
-    )
+    tr.add_argument("--seed", type=_seed("--seed"), default=0, help="seed of the drawn robots (default 0)")
     tr.add_argument(
         "--conditions",
         default=None,

@@ -64,6 +64,11 @@ _CONTINUE, _TERMINAL, _TRUNCATED = int(StepMode.CONTINUE), int(StepMode.TERMINAL
 _BEGIN = int(StepMode.BEGIN)
 
 
+MAX_ACTIONS = 1000
+"""The most discrete hip torques (the paper: 60): 1000 are 0.016 N m apart at Meta's 8 N m, finer
+than its motor; every control step evaluates Q for all of them."""
+
+
 @dataclass(frozen=True)
 class LearnerParams:
     """Parameters of Watkins' Q(lambda) and its exploration (the paper's values).
@@ -99,7 +104,9 @@ class LearnerParams:
             ("lam", 0 <= self.lam <= 1, "in [0, 1]"),
             ("epsilon", 0 <= self.epsilon <= 1, "in [0, 1]"),
             ("epsilon_decay_per_s", 0 < self.epsilon_decay_per_s <= 1, "in (0, 1]"),
-            ("n_actions", self.n_actions >= 2, ">= 2"),
+            ("n_actions", 2 <= self.n_actions <= MAX_ACTIONS, f"in [2, {MAX_ACTIONS}]"),
+            ("init_low", math.isfinite(self.init_low), "a finite number"),
+            ("init_high", math.isfinite(self.init_high), "a finite number"),
             ("trace_threshold", 0 < self.trace_threshold < 1, "in (0, 1)"),
             ("init_high", self.init_high >= self.init_low, ">= init_low"),
         ]

@@ -63,6 +63,9 @@ by about 10 % and widened to include slow and standing states.
 
 MAX_TABLE_SIZE = 2**28
 """The largest weight table (weights): 2 GiB of float64."""
+MAX_TILES = 1000
+"""The most tiles per input range (the paper: 5 per state dimension, 6 over the torque): beyond it a
+tile is narrower than the sensors resolve, and the tile coordinates stay far inside 32 bits."""
 
 
 @dataclass(frozen=True)
@@ -93,10 +96,10 @@ class TileCodingConfig:
             if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
                 raise FieldError(f"state_ranges[{i}]", f"({name}) needs high > low, got {(lo, hi)}")
         for i, n in enumerate(self.state_tiles):
-            if int(n) < 1:
-                raise FieldError(f"state_tiles[{i}]", f"must be >= 1, got {n}")
-        if self.action_tiles < 1:
-            raise FieldError("action_tiles", f"must be >= 1, got {self.action_tiles}")
+            if not 1 <= int(n) <= MAX_TILES:
+                raise FieldError(f"state_tiles[{i}]", f"must be in [1, {MAX_TILES}], got {n}")
+        if not 1 <= self.action_tiles <= MAX_TILES:
+            raise FieldError("action_tiles", f"must be in [1, {MAX_TILES}], got {self.action_tiles}")
         if not 1024 <= self.table_size <= MAX_TABLE_SIZE:
             raise FieldError("table_size", f"must be in [1024, 2^28], got {self.table_size}")
 
