@@ -186,8 +186,61 @@ def test_a_sweep_into_a_folder_of_user_files_is_refused_and_touches_nothing(tmp_
     assert (out / "manifest.json").read_text() == "my manifest"
     with pytest.raises(NotOurFolderError):
         claim_folder(out, "results")
+    with pytest.raises(NotOurFolderError, match=r"manifest\.json"):  # a sweep would write its own
+        claim_folder(out, "results", force=True)
+    (out / "manifest.json").unlink()
     claim_folder(out, "results", force=True)  # adopting keeps every file
     assert notes.read_text() == "mine"
+
+
+# --------------------------------------------------------------------------- issue 27, item 2: adopt, report
+@pytest.mark.parametrize(
+    ("name", "text"),
+    [
+        ("report/report.md", "# my own report\n"),
+        ("report/results.json", "[1, 2]"),
+        ("manifest.json", '{"mine": true}'),
+    ],
+)
+def test_adopting_a_folder_refuses_what_the_sweep_would_replace(tmp_path: Path, name: str, text: str) -> None:
+    out = tmp_path / "mine"
+    (out / "report").mkdir(parents=True)
+    (out / name).write_text(text)
+    with pytest.raises(NotOurFolderError, match=rf"{name}.*never replaced"):
+        claim_folder(out, "results", force=True)
+    assert (out / name).read_text() == text and not (out / ".metawalker").exists()
+
+
+def test_the_report_never_replaces_a_report_md_it_did_not_write(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    run_sweep(
+        plan([_tiny(tmp_path, seeds=1, minutes=0.05)], "default")[0], out, LocalBackend(1), progress=False
+    )
+    (out / "manifest.json").write_text(json.dumps({"experiments": []}))
+    (out / "report").mkdir(exist_ok=True)
+    (out / "report" / "report.md").write_text("my notes\n")
+    with pytest.raises(NotOurFolderError, match=r"report\.md"):
+        build_report(out)
+    assert (out / "report" / "report.md").read_text() == "my notes\n"
+
+
+def test_report_says_on_the_terminal_which_runs_it_quarantined(tmp_path: Path, capsys) -> None:
+    tasks, _ = plan([_tiny(tmp_path, seeds=1, minutes=0.05)], "default")
+    out = tmp_path / "out"
+    run_sweep(tasks, out, LocalBackend(1), progress=False)
+    (out / "manifest.json").write_text(json.dumps({"experiments": []}))
+    run = next(iter(ResultsStore(out).finished()))
+    with open(out / "runs" / run / "curve.csv", "a") as fh:
+        fh.write("garbage\n")
+    assert cli.main(["report", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert f"run {run} is corrupt" in err and "curve.csv" in err and "quarantine/" in err
+
+
+def test_report_of_a_missing_folder_says_so(tmp_path: Path, capsys) -> None:
+    assert cli.main(["report", str(tmp_path / "nonexistent")]) == 2
+    err = capsys.readouterr().err
+    assert "does not exist" in err and "manifest" not in err
 
 
 def _fake_learn(files: dict[str, str], fail: bool = False):
@@ -222,7 +275,7 @@ def test_learn_out_onto_an_existing_folder_refuses_and_replaces_whole_or_not_at_
     # Replaced and done: the new folder whole, nothing of the old one.
     monkeypatch.setattr(metawalker.runs, "learn", _fake_learn({"config.json": "new", "summary.json": "new"}))
     assert cli.main([*argv, "--force", "--json"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["config.json", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == [".metawalker", "config.json", "summary.json"]
     assert (out / "summary.json").read_text() == "new"
     assert [p.name for p in tmp_path.iterdir()] == ["run"]
 
@@ -297,3 +350,149 @@ def test_local_and_ray_style_writes_give_the_same_file_modes(tmp_path: Path) -> 
     store.write_files("a", {"task.json": b"{}", "curve.csv": b"x\n"})
     modes = {stat.S_IMODE(p.stat().st_mode) for p in (store.runs / "a").iterdir()}
     assert len(modes) == 1 and modes != {0o600}
+
+
+# --------------------------------------------------------------------------- issue 27, item 2: learn --out
+_HOLD_LEARN_FOLDER = """
+import sys, time
+from pathlib import Path
+from metawalker.io.store import staged_folder
+with staged_folder(sys.argv[1]) as build:
+    (Path(build) / "summary.json").write_text("first")
+    print("held", flush=True)
+    sys.stdin.readline()
+"""
+
+
+def test_two_learns_into_one_new_folder_cannot_both_write_it(tmp_path: Path, monkeypatch, capsys) -> None:
+    import metawalker.runs
+
+    out = tmp_path / "new"
+    first = subprocess.Popen(
+        [sys.executable, "-c", _HOLD_LEARN_FOLDER, str(out)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        env=ENV,
+    )
+    try:
+        assert first.stdout.readline().strip() == "held"
+        monkeypatch.setattr(metawalker.runs, "learn", _fake_learn({"summary.json": "second"}))
+        assert cli.main(["learn", "--minutes", "0.1", "--out", str(out), "--quiet"]) == 2
+        assert f"{out} is in use by pid {first.pid}" in capsys.readouterr().err
+    finally:
+        first.communicate("\n", timeout=60)
+    assert first.returncode == 0 and (out / "summary.json").read_text() == "first"
+    assert cli.main(["learn", "--minutes", "0.1", "--out", str(out), "--quiet"]) == 2  # finished: not empty
+    assert (out / "summary.json").read_text() == "first"
+
+
+def test_learn_force_never_replaces_a_folder_metawalker_did_not_make(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    import metawalker.runs
+
+    monkeypatch.setattr(metawalker.runs, "learn", _fake_learn({"summary.json": "new"}))
+    mine = tmp_path / "thesis"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("mine")
+    assert cli.main(["learn", "--minutes", "0.1", "--out", str(mine), "--force", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "was not made by metawalker learn" in err and err.count("\n") == 1
+    assert [p.name for p in mine.iterdir()] == ["thesis.tex"]
+    monkeypatch.chdir(mine)  # --out . of a foreign folder: refused before learning, not at the swap
+    assert cli.main(["learn", "--minutes", "0.1", "--out", ".", "--force", "--quiet"]) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["thesis"]
+
+
+def test_learn_out_dot_force_replaces_the_learn_folder_one_stands_in(tmp_path: Path, monkeypatch) -> None:
+    import metawalker.runs
+
+    out = tmp_path / "run"
+    monkeypatch.setattr(metawalker.runs, "learn", _fake_learn({"summary.json": "old"}))
+    assert cli.main(["learn", "--minutes", "0.1", "--out", str(out), "--quiet", "--json"]) == 0
+    monkeypatch.chdir(out)
+    monkeypatch.setattr(metawalker.runs, "learn", _fake_learn({"summary.json": "new"}))
+    assert cli.main(["learn", "--minutes", "0.1", "--out", ".", "--force", "--quiet", "--json"]) == 0
+    assert (out / "summary.json").read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no hidden ..tmp-* folder
+
+
+def test_learn_out_empty_is_refused(tmp_path: Path, monkeypatch, capsys) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["learn", "--minutes", "0.1", "--out", "", "--quiet"]) == 2
+    assert "--out needs a folder" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------- issue 27, item 2: onboard --save
+@pytest.fixture(scope="module")
+def fresh_policy_file(tmp_path_factory) -> Path:
+    from recorded_walks import fresh_policy
+
+    return fresh_policy(tmp_path_factory.mktemp("fresh") / "fresh.npz", seed=2)
+
+
+def _onboard(policy: Path, *extra: str) -> list[str]:
+    return ["onboard", "--link", "sim", "--policy", str(policy), "--no-realtime", "--keep-learning", *extra]
+
+
+def test_onboard_save_refuses_an_existing_file_or_a_folder_before_running(
+    fresh_policy_file: Path, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    import metawalker.runtime
+
+    def never(*args, **kwargs):
+        raise AssertionError("ran the robot before refusing --save")
+
+    monkeypatch.setattr(metawalker.runtime, "run_loop", never)
+    mine = tmp_path / "mine.npz"
+    mine.write_bytes(b"my own file")
+    assert cli.main(_onboard(fresh_policy_file, "--save", str(mine))) == 2
+    err = capsys.readouterr().err
+    assert "exists" in err and "--force" in err and err.count("\n") == 1
+    assert mine.read_bytes() == b"my own file"
+    assert cli.main(_onboard(fresh_policy_file, "--save", str(tmp_path))) == 2
+    assert "is a folder" in capsys.readouterr().err
+    assert cli.main(_onboard(fresh_policy_file, "--save", str(tmp_path / "no" / "such" / "p.npz"))) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_onboard_save_force_replaces_and_counts_the_unfinished_episode(
+    fresh_policy_file: Path, tmp_path: Path, capsys
+) -> None:
+    from metawalker.io.policyfile import load_policy
+
+    saved = tmp_path / "p.npz"
+    saved.write_bytes(b"old")
+    assert (
+        cli.main(_onboard(fresh_policy_file, "--seconds", "3", "--save", str(saved), "--force", "--json"))
+        == 0
+    )
+    result = json.loads(capsys.readouterr().out)
+    meta = load_policy(saved).metadata
+    # every control step learned from is counted, the unfinished episode's too (3 s in all)
+    assert meta["learning_time_s"] == pytest.approx(3.0, abs=0.04)
+    assert meta["learning_runs"] == len(result["outcomes"])
+
+
+def test_onboard_ctrl_c_saves_what_was_learned(
+    fresh_policy_file: Path, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    import metawalker.runtime
+    from metawalker.io.policyfile import load_policy
+
+    real = metawalker.runtime.run_loop
+
+    def interrupted(*args, **kwargs):
+        def stop(report):
+            if report.time_s >= 2.0:
+                raise KeyboardInterrupt
+
+        return real(*args, **{**kwargs, "on_second": stop})
+
+    monkeypatch.setattr(metawalker.runtime, "run_loop", interrupted)
+    saved = tmp_path / "p.npz"
+    assert cli.main(_onboard(fresh_policy_file, "--seconds", "20", "--save", str(saved), "--json")) == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert load_policy(saved).metadata["learning_time_s"] == pytest.approx(2.0, abs=0.04)
