@@ -72,7 +72,7 @@ import numpy as np
 
 from metawalker import __version__
 from metawalker.configtools import ConfigError, from_dict
-from metawalker.control.gains import RESIDUAL_RANGES, residual_inner_pd, residual_offsets
+from metawalker.control.gains import RESIDUAL_DEFAULTS, RESIDUAL_RANGES, residual_inner_pd, residual_offsets
 from metawalker.io.files import atomic_path
 from metawalker.learning.qlambda import GreedyPolicy, LearnerParams, QLambdaAgent, WeightInit
 from metawalker.learning.tilecoding import (
@@ -103,7 +103,16 @@ ARRAYS_BY_VERSION = {
 """The arrays of each format version this module reads, with their dtypes."""
 BYTES_PER_WEIGHT = {"weights": 8, "changed_index": 4, "changed_value": 8}
 """Bytes per weight of the table's arrays: each unpacks to at most this times the weights it holds."""
-RUN_KEYS = ("seed", "minutes", "terrain_changes", "test_every", "learner", "tiles", "randomize")
+RUN_KEYS = (
+    "seed",
+    "minutes",
+    "terrain_changes",
+    "test_every",
+    "learner",
+    "tiles",
+    "randomize",
+    *RESIDUAL_DEFAULTS,
+)
 """The keys of a run configuration besides the task's settings (``RunConfig``'s own fields)."""
 RANDOMIZE = (
     "none",
