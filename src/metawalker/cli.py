@@ -955,13 +955,14 @@ def cmd_export(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise UsageError(f"metawalker export: --c {out} is a file, not a folder")
     try:
-        written = export_c(policy, out, weights=args.weights)
+        written = export_c(policy, out, weights=args.weights, learning=args.learning, seed=args.seed)
     except ValueError as exc:
         raise UsageError(f"metawalker export: {exc}") from None
     result = {
         "policy": str(args.policy),
         "out": str(out),
         "files": [p.name for p in written.files],
+        "learning": args.learning,
         "weights": written.weights,
         "weight_bytes": written.weight_bytes,
         "data_bytes": written.data_bytes,
@@ -971,11 +972,51 @@ def cmd_export(args: argparse.Namespace) -> int:
     def human(r: dict[str, Any]) -> str:
         return "\n".join(
             [
-                f"wrote a C99 controller for {r['policy']} to {r['out']}/: {', '.join(r['files'])}",
+                f"wrote a {'learning' if r['learning'] else 'greedy'} C99 controller for {r['policy']} "
+                f"to {r['out']}/: {', '.join(r['files'])}",
                 f"  weights            {r['weights']}, {r['weight_bytes'] / 2**20:.2f} MiB "
                 f"(all constant data {r['data_bytes'] / 2**20:.2f} MiB)",
                 f"  build and test     cd {r['out']} && {r['build']} -o metawalker_test",
                 "                     ./metawalker_test states FILE  (see metawalker_test.c)",
+            ]
+        )
+
+    _emit(result, args.json, human)
+    return 0
+
+
+# --------------------------------------------------------------------------- import
+def cmd_import(args: argparse.Namespace) -> int:
+    from metawalker.runtime.robotstate import RobotStateError, import_robot_state
+
+    out = Path(args.out)
+    if out.suffix != ".npz" or out.is_dir():
+        raise UsageError(f"metawalker import: --out {out} must name a policy file ending in .npz")
+    try:
+        written, state = import_robot_state(args.robot_state, out)
+    except RobotStateError as exc:
+        raise UsageError(f"metawalker import: {exc}") from None
+    start = state.policy
+    result = {
+        "robot_state": str(args.robot_state),
+        "out": str(written),
+        "start_checksum": start.get("checksum"),
+        "learning_time_s": state.learning_time_s,
+        "learning_runs": state.learning_runs,
+        "learning_time_on_board_s": state.learning_time_s - float(start.get("learning_time_s", 0.0)),
+        "runs_on_board": state.runs_on_board,
+        "discarded": state.discarded,
+        "table_bits": state.table_bits,
+    }
+
+    def human(r: dict[str, Any]) -> str:
+        return "\n".join(
+            [
+                f"wrote {r['out']}: what the robot learned ({r['robot_state']})",
+                f"  on board           {r['runs_on_board']} episodes ({r['discarded']} discarded), "
+                f"{r['learning_time_on_board_s']:.1f} s of learning, a float{r['table_bits']} table",
+                f"  in all             {r['learning_runs']} episodes, {r['learning_time_s'] / 60:.2f} min",
+                f"  started from       the policy of checksum {str(r['start_checksum'])[:16]}",
             ]
         )
 
@@ -1272,11 +1313,26 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument(
         "--weights",
         choices=list(WEIGHT_TYPES),
-        default=DEFAULT_WEIGHTS,
-        help=f"precision of the stored weights (default {DEFAULT_WEIGHTS}; see docs/runtime.md)",
+        default=None,
+        help=f"precision of the stored weights (default {DEFAULT_WEIGHTS}, with --learning float64; "
+        "see docs/runtime.md)",
+    )
+    ex.add_argument(
+        "--learning",
+        action="store_true",
+        help="the controller keeps learning on board (Watkins' Q(lambda); weights float64 by default)",
+    )
+    ex.add_argument(
+        "--seed", type=int, default=None, help="with --learning: exploration seed (default: the policy's)"
     )
     ex.add_argument("--json", action="store_true", help="print one JSON object")
     ex.set_defaults(func=cmd_export)
+
+    im = sub.add_parser("import", help="bring home what a learning C controller learned: a policy file")
+    im.add_argument("robot_state", metavar="ROBOT_STATE", help="the file mw_save_state wrote on the robot")
+    im.add_argument("--out", required=True, metavar="POLICY.npz", help="write the policy file here")
+    im.add_argument("--json", action="store_true", help="print one JSON object")
+    im.set_defaults(func=cmd_import)
 
     ob = sub.add_parser("onboard", help="run the on-board controller on a robot link (the simulated robot)")
     ob.add_argument(

@@ -31,6 +31,8 @@ Build (any C99 compiler; floating-point contraction off, never ``-ffast-math``):
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from dataclasses import dataclass
 from importlib import resources
@@ -38,9 +40,11 @@ from pathlib import Path
 
 import numpy as np
 
+from metawalker.configtools import from_dict
 from metawalker.io.files import write_text_atomic
 from metawalker.io.policyfile import Policy
-from metawalker.learning.tilecoding import STATE_NAMES
+from metawalker.learning.qlambda import LearnerParams, agent_rng
+from metawalker.learning.tilecoding import STATE_NAMES, TileCoder
 from metawalker.robot.logic import GaitLogic, steps_per_control
 from metawalker.robot.params import META, RobotParams
 
@@ -53,6 +57,12 @@ WEIGHT_TYPES = {
 
 DEFAULT_WEIGHTS = "float16"
 """The default precision *[choice]*: see ``docs/runtime.md`` for the measured agreement."""
+
+LEARNING_WEIGHTS = ("float64", "float32")
+"""The table's precisions a learning export can update (float64: bit for bit with Python)."""
+
+WORK_MEASURE_CODES = {"motor": 0, "positive": 1, "decision": 2}
+"""``MW_WORK_MEASURE``: what the per-joule reward charges (``task.rewards.WORK_MEASURES``)."""
 
 STATIC_FILES = ("metawalker_controller.h", "metawalker_controller.c", "metawalker_test.c")
 """The controller's code, the same for every policy (``metawalker/runtime/c``)."""
@@ -105,13 +115,114 @@ def _rows(values: list[str], per_line: int, indent: str = "    ") -> str:
     return ",\n".join(indent + ", ".join(values[i : i + per_line]) for i in range(0, len(values), per_line))
 
 
-def _header(policy: Policy, precision: str, gait: GaitLogic, robot: RobotParams) -> str:
+def coder_digest(coder: TileCoder) -> str:
+    """SHA-256 of the tile coder's arrays and actions (float64/int64, little-endian), in kernel order."""
+    h = hashlib.sha256()
+    for a in (coder.lows, coder.inv_widths, coder.offsets, coder.tiles, coder.action_coords, coder.actions):
+        a = np.ascontiguousarray(a)
+        h.update(a.astype(a.dtype.newbyteorder("<")).tobytes())
+    return h.hexdigest()
+
+
+def _u64(value: int) -> str:
+    return f"UINT64_C(0x{value & (2**64 - 1):016x})"
+
+
+def _learning_settings(policy: Policy, seed: int | None) -> list[tuple[str, str, str]]:
+    """The learner's ``#define`` lines: its parameters, rewards, episode limits, learning time and stream."""
+    config = policy.config
+    spec = policy.task_spec()
+    scheme = spec.scheme()
+    params = from_dict(LearnerParams, config.get("learner", {}), "policy.config.learner")
+    # The episode charges the scheme's work measure only when it pays per joule (task.episode).
+    measure = "motor" if scheme.per_joule == 0.0 else scheme.work_measure
+    stream = agent_rng(int(config["seed"]) if seed is None else int(seed)).bit_generator.state["state"]
+    meta = policy.metadata
+    return [
+        (
+            "MW_TRACE_CAPACITY",
+            str(params.trace_capacity(policy.coder.n_tilings)),
+            "largest eligibility trace",
+        ),
+        ("MW_ALPHA", _hex(params.alpha), "learning rate"),
+        ("MW_GAMMA", _hex(params.gamma), "discount per control step"),
+        ("MW_LAMBDA", _hex(params.lam), "trace decay"),
+        ("MW_TRACE_THRESHOLD", _hex(params.trace_threshold), "traces below this are dropped"),
+        ("MW_EPSILON", _hex(params.epsilon), "exploration rate at the start of learning"),
+        ("MW_EPSILON_DECAY_PER_S", _hex(params.epsilon_decay_per_s), "per second of learning"),
+        ("MW_CONTROL_DT_S", _hex(1.0 / float(spec.control_hz)), "the control step (s)"),
+        ("MW_PER_FOOTSTEP", _hex(scheme.per_footstep), f"reward of problem {scheme.name}: per footstep"),
+        ("MW_PER_METER", _hex(scheme.per_meter), "per metre of footstep length"),
+        ("MW_PER_JOULE", _hex(scheme.per_joule), "per joule of work"),
+        ("MW_PER_SECOND", _hex(scheme.per_second), "per second"),
+        ("MW_BACKWARD_PER_SECOND", _hex(scheme.backward_per_second), "per second the hip moves backward"),
+        ("MW_WORK_MEASURE", str(WORK_MEASURE_CODES[measure]), f"the work charged: {measure}"),
+        ("MW_MAX_FOOTSTEPS", _hex(float(spec.max_footsteps)), "footstep limit of an episode"),
+        ("MW_TIMEOUT_S", _hex(spec.episode_timeout_s - 1e-9), "time limit of an episode (s, less 1e-9)"),
+        (
+            "MW_LEARNING_TIME_S",
+            _hex(float(meta.get("learning_time_s", 0.0))),
+            "learning behind the weights (s)",
+        ),
+        ("MW_LEARNING_RUNS", f"{int(meta.get('learning_runs', 0))}L", "learning episodes behind the weights"),
+        ("MW_RNG_STATE_HI", _u64(stream["state"] >> 64), "the exploration stream: PCG64 state"),
+        ("MW_RNG_STATE_LO", _u64(stream["state"]), ""),
+        ("MW_RNG_INC_HI", _u64(stream["inc"] >> 64), "and increment"),
+        ("MW_RNG_INC_LO", _u64(stream["inc"]), ""),
+    ]
+
+
+def _policy_json(policy: Policy, seed: int | None) -> str:
+    """What ``metawalker import`` needs of the policy the robot starts from, as one JSON line."""
+    meta = policy.metadata
+    record = {
+        "config": policy.config,
+        "initial_weights": None if policy.init is None else policy.init.to_dict(),
+        "checksum": meta.get("checksum"),
+        "learning_time_s": float(meta.get("learning_time_s", 0.0)),
+        "learning_runs": int(meta.get("learning_runs", 0)),
+        "summary": meta.get("summary"),
+        "exploration_seed": int(policy.config["seed"]) if seed is None else int(seed),
+        "coder_sha256": coder_digest(policy.coder),
+    }
+    return json.dumps(record, sort_keys=True, allow_nan=False)
+
+
+def _c_string(text: str) -> str:
+    """``text`` (ASCII) as C string literals of 100 characters a line, escaped."""
+    text.encode("ascii")  # json.dumps escapes everything else
+    pieces = [
+        text[i : i + 100].replace("\\", "\\\\").replace('"', '\\"').replace("?", "\\?")
+        for i in range(0, len(text), 100)
+    ]
+    return "\n".join(f'    "{piece}"' for piece in pieces)
+
+
+def check_exportable(policy: Policy) -> None:
+    """``ValueError`` unless the C controller computes this policy's state and actions.
+
+    The controller's state is the stance/swing state (``STATE_NAMES``) and an action is a
+    swing-leg torque of the tile coder's action set, mirrored; a policy with another state
+    layout or another kind of action needs the C code to grow those first.
+    """
+    state = policy.metadata.get("state", list(STATE_NAMES))
+    if list(state) != list(STATE_NAMES) or len(policy.coder.tiles) != len(STATE_NAMES) + 1:
+        raise ValueError(
+            f"the policy's state is {list(state)}; the C controller computes {list(STATE_NAMES)} only"
+        )
+
+
+def _header(
+    policy: Policy, precision: str, gait: GaitLogic, robot: RobotParams, learning: bool, seed: int | None
+) -> str:
     config = policy.config
     coder = policy.coder
     control_dt = 1.0 / float(config["control_hz"])
     physics_dt = float(config["physics_dt_s"])
     ticks = steps_per_control(control_dt, physics_dt)
     c_type = {"float16": "uint16_t", "float32": "uint32_t", "float64": "uint64_t"}[precision]
+    if learning:
+        c_type = {"float32": "float", "float64": "double"}[precision]
     bits = {"float16": 16, "float32": 32, "float64": 64}[precision]
     settings = [
         ("MW_CONTROL_HZ", _hex(float(config["control_hz"])), "control rate (Hz)"),
@@ -131,8 +242,20 @@ def _header(policy: Policy, precision: str, gait: GaitLogic, robot: RobotParams)
         ("MW_THIGH_M", _hex(robot.upper_leg.length_m), "hip to knee (m)"),
         ("MW_SHANK_M", _hex(robot.lower_leg.length_m), "knee to ankle (m)"),
     ]
-    defines = "\n".join(f"#define {name} {value} /* {doc} */" for name, value, doc in settings)
+    if learning:
+        settings += _learning_settings(policy, seed)
+    defines = "\n".join(
+        f"#define {name} {value}" + (f" /* {doc} */" if doc else "") for name, value, doc in settings
+    )
     state = ", ".join(STATE_NAMES)
+    table = (
+        "mw_weight_t mw_weights[MW_TABLE_SIZE]" if learning else "const mw_weight_t mw_weights[MW_TABLE_SIZE]"
+    )
+    bits_doc = (
+        "the table's precision: 64 double, 32 float (updated in place)"
+        if learning
+        else "16: IEEE half, 32: single, 64: double precision bit patterns"
+    )
     return f"""/*
  * metawalker policy: sizes and settings (generated by `metawalker export`; do not edit).
  *
@@ -150,7 +273,8 @@ def _header(policy: Policy, precision: str, gait: GaitLogic, robot: RobotParams)
 #define MW_N_TILINGS {coder.n_tilings}
 #define MW_N_ACTIONS {len(coder.actions)}
 #define MW_TABLE_SIZE UINT32_C({coder.config.table_size})
-#define MW_WEIGHT_BITS {bits} /* 16: IEEE half, 32: single, 64: double precision bit patterns */
+#define MW_WEIGHT_BITS {bits} /* {bits_doc} */
+#define MW_LEARNING {int(learning)} /* 1: Watkins' Q(lambda) on board (export --learning) */
 
 {defines}
 
@@ -162,22 +286,29 @@ extern const double mw_offsets[MW_N_TILINGS][MW_N_STATE];
 extern const int64_t mw_tiles[MW_N_STATE];
 extern const int32_t mw_action_coords[MW_N_TILINGS][MW_N_ACTIONS];
 extern const double mw_actions[MW_N_ACTIONS];
-extern const mw_weight_t mw_weights[MW_TABLE_SIZE];
+extern {table};
+extern const char mw_policy_json[]; /* the policy learning starts from, for `metawalker import` */
 
 #endif /* METAWALKER_POLICY_H */
 """
 
 
-def _data(policy: Policy, precision: str) -> tuple[str, int, int]:
+def _data(policy: Policy, precision: str, learning: bool, seed: int | None) -> tuple[str, int, int]:
     coder = policy.coder
     n_state = len(STATE_NAMES)
     _, bits_type = _weight_type(precision)
     value_type, _ = WEIGHT_TYPES[precision]
-    rounded_weights(policy.weights, precision)  # refuses weights beyond the precision's range
+    rounded = rounded_weights(policy.weights, precision)  # refuses weights beyond the precision's range
     with np.errstate(over="ignore"):  # rounded_weights refused any overflow
         patterns = np.asarray(policy.weights, dtype=np.float64).astype(value_type).view(bits_type)
-    digits = {"float16": "{:d}u", "float32": "0x{:08x}u", "float64": "UINT64_C(0x{:016x})"}[precision]
-    weight_text = _rows([digits.format(int(b)) for b in patterns], 16 if precision == "float16" else 8)
+    if learning:  # a mutable table of exact hexadecimal literals (float ones suffixed f)
+        suffix = "f" if precision == "float32" else ""
+        weight_text = _rows([_hex(float(v)) + suffix for v in rounded], 6)
+        table = "mw_weight_t mw_weights[MW_TABLE_SIZE]"
+    else:
+        digits = {"float16": "{:d}u", "float32": "0x{:08x}u", "float64": "UINT64_C(0x{:016x})"}[precision]
+        weight_text = _rows([digits.format(int(b)) for b in patterns], 16 if precision == "float16" else 8)
+        table = "const mw_weight_t mw_weights[MW_TABLE_SIZE]"
     offsets = coder.offsets[:, :n_state]
     coords = coder.action_coords
     if coords.min() < -(2**31) or coords.max() >= 2**31:
@@ -203,9 +334,11 @@ const int32_t mw_action_coords[MW_N_TILINGS][MW_N_ACTIONS] = {{
 const double mw_actions[MW_N_ACTIONS] = {{
 {_rows([_hex(v) for v in coder.actions], 4)}
 }};
-const mw_weight_t mw_weights[MW_TABLE_SIZE] = {{
+{table} = {{
 {weight_text}
 }};
+const char mw_policy_json[] =
+{_c_string(_policy_json(policy, seed))};
 """
     weight_bytes = patterns.nbytes
     data_bytes = (
@@ -218,20 +351,37 @@ def export_c(
     policy: Policy,
     out_dir: str | Path,
     *,
-    weights: str = DEFAULT_WEIGHTS,
+    weights: str | None = None,
     gait: GaitLogic | None = None,
     robot: RobotParams = META,
+    learning: bool = False,
+    seed: int | None = None,
 ) -> CExport:
     """Write ``policy`` as a C99 controller into ``out_dir`` (created if needed; files replaced atomically).
 
     :param policy: a loaded policy file.
     :param out_dir: the folder.
-    :param weights: the weights' precision: ``float16``, ``float32`` or ``float64``.
+    :param weights: the weights' precision: ``float16`` (the greedy default), ``float32`` or
+        ``float64`` (the learning default; learning takes ``float64`` or ``float32``).
+    :param learning: the controller keeps learning on board (Watkins' Q(lambda), the
+        policy's rewards, exploration schedule and episode limits, ``mw_save_state``).
+    :param seed: with ``learning``: the exploration stream's seed (default: the policy's, as
+        ``OnboardController`` and ``metawalker learn --from`` continue).
     :param gait: the robot logic's thresholds (default: the simulator's, with the policy's
         ``knee_release_delay_s`` and ``min_step_length_m``).
     :param robot: the robot, for its leg lengths.
     """
+    weights = weights if weights is not None else ("float64" if learning else DEFAULT_WEIGHTS)
     _weight_type(weights)
+    if learning and weights not in LEARNING_WEIGHTS:
+        raise ValueError(
+            f"a learning export updates its table in place: weights float64 or float32, not {weights}"
+        )
+    if seed is not None and not learning:
+        raise ValueError("an exploration seed needs a learning export (--learning)")
+    check_exportable(policy)
+    if learning and policy.task_spec().scheme().work_measure not in WORK_MEASURE_CODES:
+        raise ValueError(f"unknown work measure {policy.task_spec().scheme().work_measure!r}")
     gait = gait if gait is not None else policy.task_spec().gait()
     gait.validate()
     out = Path(out_dir)
@@ -240,8 +390,9 @@ def export_c(
     files = []
     for name in STATIC_FILES:
         files.append(write_text_atomic(out / name, (source / name).read_text()))
-    files.append(write_text_atomic(out / "metawalker_policy.h", _header(policy, weights, gait, robot)))
-    text, weight_bytes, data_bytes = _data(policy, weights)
+    header = _header(policy, weights, gait, robot, learning, seed)
+    files.append(write_text_atomic(out / "metawalker_policy.h", header))
+    text, weight_bytes, data_bytes = _data(policy, weights, learning, seed)
     files.append(write_text_atomic(out / "metawalker_policy.c", text))
     return CExport(tuple(files), weights, weight_bytes, data_bytes)
 

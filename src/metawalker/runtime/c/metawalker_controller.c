@@ -2,9 +2,11 @@
  * metawalker on-board controller: see metawalker_controller.h.
  *
  * A line-for-line port of metawalker.robot.logic (logic_tick, stance_swing_state,
- * step_length), metawalker.learning.tilecoding (all_features) and
- * metawalker.learning.qlambda (q_all, argmax): the same operations in the same order, so
- * that given the same readings and weights it chooses what Python chooses, bit for bit.
+ * step_length), metawalker.learning.tilecoding (all_features),
+ * metawalker.learning.qlambda (q_all, q_one, argmax, choose, update, decay_trace, step),
+ * metawalker.task.rewards (RewardScheme.reward) and metawalker.runtime.onboard
+ * (OnboardController): the same operations in the same order, so that given the same
+ * readings, weights and random stream it chooses and learns what Python does, bit for bit.
  */
 #if defined(__clang__)
 #pragma STDC FP_CONTRACT OFF
@@ -20,7 +22,7 @@
 #define MW_GOLDEN UINT64_C(0x9E3779B97F4A7C15)
 
 /* ------------------------------------------------------------------ weights */
-#if MW_WEIGHT_BITS == 16
+#if MW_WEIGHT_BITS == 16 && !MW_LEARNING
 static double mw_half_to_double(uint16_t h)
 {
     int exponent = (h >> 10) & 0x1f;
@@ -39,7 +41,9 @@ static double mw_half_to_double(uint16_t h)
 
 double mw_weight(uint32_t index)
 {
-#if MW_WEIGHT_BITS == 16
+#if MW_LEARNING
+    return (double)mw_weights[index];
+#elif MW_WEIGHT_BITS == 16
     return mw_half_to_double(mw_weights[index]);
 #elif MW_WEIGHT_BITS == 32
     float f;
@@ -67,35 +71,65 @@ static uint64_t mw_mix(uint64_t h)
     return h ^ (h >> 31);
 }
 
-int mw_greedy_action(const double state[MW_N_STATE], double *q)
+/* The hash of the state's tile in tiling t (each input clipped to its range). */
+static uint64_t mw_state_hash(const double state[MW_N_STATE], int t)
 {
-    /* w[a][t]: the weight of action a in tiling t (one table read per distinct tile) */
-    double w[MW_N_ACTIONS][MW_N_TILINGS];
-    const uint64_t size = (uint64_t)MW_TABLE_SIZE;
-    const double inv = 1.0 / MW_N_TILINGS;
-    int t, i, a, best = 0;
-    double q_best = 0.0;
-    for (t = 0; t < MW_N_TILINGS; ++t) {
-        uint64_t h = (uint64_t)(t + 1) * MW_GOLDEN;
-        int64_t last = -1;
-        double value = 0.0;
-        for (i = 0; i < MW_N_STATE; ++i) {
-            double u = (state[i] - mw_lows[i]) * mw_inv_widths[i];
-            double top = (double)mw_tiles[i] - 1e-9;
-            int64_t c;
-            if (u < 0.0) {
-                u = 0.0;
-            } else if (u > top) {
-                u = top;
-            }
-            c = (int64_t)floor(u + mw_offsets[t][i]);
-            h = mw_mix(h ^ ((uint64_t)(c + 1) + MW_GOLDEN * (uint64_t)(i + 1)));
+    uint64_t h = (uint64_t)(t + 1) * MW_GOLDEN;
+    int i;
+    for (i = 0; i < MW_N_STATE; ++i) {
+        double u = (state[i] - mw_lows[i]) * mw_inv_widths[i];
+        double top = (double)mw_tiles[i] - 1e-9;
+        int64_t c;
+        if (u < 0.0) {
+            u = 0.0;
+        } else if (u > top) {
+            u = top;
         }
+        c = (int64_t)floor(u + mw_offsets[t][i]);
+        h = mw_mix(h ^ ((uint64_t)(c + 1) + MW_GOLDEN * (uint64_t)(i + 1)));
+    }
+    return h;
+}
+
+/* The weight index of an action's tile coordinate c in a tiling of state hash h. */
+static uint32_t mw_tile_index(uint64_t h, int64_t c)
+{
+    return (uint32_t)(mw_mix(h ^ ((uint64_t)(c + 7) * MW_GOLDEN)) % (uint64_t)MW_TABLE_SIZE);
+}
+
+/* The weight index of every action in every tiling (tilecoding.all_features). */
+static void mw_all_features(const double state[MW_N_STATE], uint32_t feats[MW_N_ACTIONS][MW_N_TILINGS])
+{
+    int t, a;
+    for (t = 0; t < MW_N_TILINGS; ++t) {
+        uint64_t h = mw_state_hash(state, t);
+        int64_t last = -1;
+        uint32_t idx = 0;
         for (a = 0; a < MW_N_ACTIONS; ++a) {
             int64_t c = mw_action_coords[t][a];
             if (c != last) {
-                value = mw_weight((uint32_t)(mw_mix(h ^ ((uint64_t)(c + 7) * MW_GOLDEN)) % size));
+                idx = mw_tile_index(h, c);
                 last = c;
+            }
+            feats[a][t] = idx;
+        }
+    }
+}
+
+int mw_greedy_action(const double state[MW_N_STATE], double *q)
+{
+    /* w[a][t]: the weight of action a in tiling t (one table read per distinct tile) */
+    uint32_t feats[MW_N_ACTIONS][MW_N_TILINGS];
+    double w[MW_N_ACTIONS][MW_N_TILINGS];
+    const double inv = 1.0 / MW_N_TILINGS;
+    int t, a, best = 0;
+    double q_best = 0.0;
+    mw_all_features(state, feats);
+    for (t = 0; t < MW_N_TILINGS; ++t) {
+        double value = 0.0;
+        for (a = 0; a < MW_N_ACTIONS; ++a) {
+            if (a == 0 || feats[a][t] != feats[a - 1][t]) {
+                value = mw_weight(feats[a][t]);
             }
             w[a][t] = value;
         }
@@ -241,10 +275,428 @@ static void mw_set_torque(mw_controller *c)
     c->torque_nm = tau > limit ? limit : (tau < -limit ? -limit : tau);
 }
 
+static int mw_state_finite(const double state[MW_N_STATE])
+{
+    int i;
+    for (i = 0; i < MW_N_STATE; ++i) {
+        if (!(state[i] - state[i] == 0.0)) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+#if MW_LEARNING
+/* ------------------------------------------------------------------ the random stream */
+/* The low 64 bits of a * b and the high 64 bits, from 32-bit halves (C99 has no 128-bit type). */
+static void mw_mul64(uint64_t a, uint64_t b, uint64_t *hi, uint64_t *lo)
+{
+    uint64_t a0 = a & 0xffffffffu, a1 = a >> 32, b0 = b & 0xffffffffu, b1 = b >> 32;
+    uint64_t p00 = a0 * b0, p01 = a0 * b1, p10 = a1 * b0, p11 = a1 * b1;
+    uint64_t mid = (p00 >> 32) + (p01 & 0xffffffffu) + (p10 & 0xffffffffu);
+    *lo = (p00 & 0xffffffffu) | (mid << 32);
+    *hi = p11 + (p01 >> 32) + (p10 >> 32) + (mid >> 32);
+}
+
+static uint64_t mw_pcg64_next(mw_pcg64 *g)
+{
+    /* state = state * multiplier + increment (mod 2^128), then the XSL-RR output. */
+    const uint64_t mul_hi = UINT64_C(0x2360ED051FC65DA4), mul_lo = UINT64_C(0x4385DF649FCCF645);
+    uint64_t hi, lo, x;
+    unsigned rot;
+    mw_mul64(g->state_lo, mul_lo, &hi, &lo);
+    hi += g->state_hi * mul_lo + g->state_lo * mul_hi;
+    g->state_lo = lo + g->inc_lo;
+    g->state_hi = hi + g->inc_hi + (g->state_lo < lo ? 1u : 0u);
+    x = g->state_hi ^ g->state_lo;
+    rot = (unsigned)(g->state_hi >> 58);
+    return (x >> rot) | (x << ((64u - rot) & 63u));
+}
+
+double mw_random(mw_pcg64 *g)
+{
+    return (double)(mw_pcg64_next(g) >> 11) * (1.0 / 9007199254740992.0);
+}
+
+double mw_epsilon_at(double learning_time_s)
+{
+    return MW_EPSILON * pow(MW_EPSILON_DECAY_PER_S, learning_time_s);
+}
+
+/* ------------------------------------------------------------------ Watkins' Q(lambda) */
+/* The trace slot of every weight, -1 when it has none (qlambda's slot_of). */
+static int32_t mw_slot_of[MW_TABLE_SIZE];
+
+static void mw_q_all(mw_controller *c)
+{
+    const double inv = 1.0 / MW_N_TILINGS;
+    int a, t;
+    for (a = 0; a < MW_N_ACTIONS; ++a) {
+        double s = 0.0;
+        for (t = 0; t < MW_N_TILINGS; ++t) {
+            s += (double)mw_weights[c->feats[a][t]];
+        }
+        c->q[a] = s * inv;
+    }
+}
+
+static int mw_argmax(const double *q)
+{
+    int a, best = 0;
+    for (a = 1; a < MW_N_ACTIONS; ++a) {
+        if (q[a] > q[best]) {
+            best = a;
+        }
+    }
+    return best;
+}
+
+/* Epsilon-greedy: two random numbers per choice, as qlambda.choose. */
+static int mw_choose(mw_controller *c, double epsilon)
+{
+    double u_explore = mw_random(&c->learn.rng), u_action = mw_random(&c->learn.rng);
+    int best = mw_argmax(c->q), a = best;
+    c->learn.draws += 2;
+    if (u_explore < epsilon) {
+        a = (int)(u_action * MW_N_ACTIONS);
+        if (a > MW_N_ACTIONS - 1) {
+            a = MW_N_ACTIONS - 1;
+        }
+    }
+    c->explored = c->q[a] < c->q[best] ? 1 : 0;
+    c->epsilon = epsilon;
+    return a;
+}
+
+static void mw_clear_trace(mw_learner *l)
+{
+    int k;
+    for (k = 0; k < l->n_trace; ++k) {
+        mw_slot_of[l->trace_idx[k]] = -1;
+    }
+    l->n_trace = 0;
+}
+
+/* Replace the trace of (s, a), then move every traced weight by alpha * delta * e. */
+static void mw_update(mw_controller *c, double target)
+{
+    mw_learner *l = &c->learn;
+    double s = 0.0, delta, step;
+    int t, k, n = l->n_trace;
+    for (t = 0; t < MW_N_TILINGS; ++t) {
+        s += (double)mw_weights[c->sa[t]];
+    }
+    delta = target - s / MW_N_TILINGS;
+    for (t = 0; t < MW_N_TILINGS; ++t) {
+        uint32_t f = c->sa[t];
+        int32_t slot = mw_slot_of[f];
+        if (slot >= 0) {
+            l->trace_e[slot] = 1.0;
+        } else {
+            l->trace_idx[n] = f;
+            l->trace_e[n] = 1.0;
+            mw_slot_of[f] = n;
+            n += 1;
+        }
+    }
+    l->n_trace = n;
+    step = MW_ALPHA * delta;
+    for (k = 0; k < n; ++k) {
+        mw_weights[l->trace_idx[k]] += step * l->trace_e[k];
+    }
+}
+
+static void mw_decay_trace(mw_learner *l)
+{
+    const double decay = MW_GAMMA * MW_LAMBDA;
+    int k, j = 0;
+    for (k = 0; k < l->n_trace; ++k) {
+        double e = l->trace_e[k] * decay;
+        uint32_t f = l->trace_idx[k];
+        if (e >= MW_TRACE_THRESHOLD) {
+            l->trace_idx[j] = f;
+            l->trace_e[j] = e;
+            mw_slot_of[f] = j;
+            j += 1;
+        } else {
+            mw_slot_of[f] = -1;
+        }
+    }
+    l->n_trace = j;
+}
+
+/* qlambda.step: modes as its StepMode. */
+enum { MW_CONTINUE = 0, MW_TERMINAL, MW_TRUNCATED, MW_BEGIN };
+
+static void mw_learn_step(mw_controller *c, double reward, int mode, double epsilon)
+{
+    int a, t;
+    if (mode == MW_TERMINAL) {
+        mw_update(c, reward);
+        mw_clear_trace(&c->learn);
+        return;
+    }
+    mw_all_features(c->state, c->feats);
+    mw_q_all(c);
+    if (mode == MW_TRUNCATED) {
+        mw_update(c, reward + MW_GAMMA * c->q[mw_argmax(c->q)]);
+        mw_clear_trace(&c->learn);
+        return;
+    }
+    a = mw_choose(c, epsilon);
+    if (mode == MW_CONTINUE) {
+        mw_update(c, reward + MW_GAMMA * c->q[mw_argmax(c->q)]);
+        if (c->explored) {
+            mw_clear_trace(&c->learn);
+        } else {
+            mw_decay_trace(&c->learn);
+        }
+    }
+    for (t = 0; t < MW_N_TILINGS; ++t) {
+        c->sa[t] = c->feats[a][t];
+    }
+    c->action = a;
+}
+
+void mw_init(mw_controller *c)
+{
+    mw_learner *l = &c->learn;
+    uint32_t i;
+    memset(c, 0, sizeof *c);
+    for (i = 0; i < MW_TABLE_SIZE; ++i) {
+        mw_slot_of[i] = -1;
+    }
+    l->rng.state_hi = MW_RNG_STATE_HI;
+    l->rng.state_lo = MW_RNG_STATE_LO;
+    l->rng.inc_hi = MW_RNG_INC_HI;
+    l->rng.inc_lo = MW_RNG_INC_LO;
+    l->learning_time_s = MW_LEARNING_TIME_S;
+    l->learning_runs = MW_LEARNING_RUNS;
+    l->initialised = 1;
+}
+
+/* The hip's forward position (m): measured, else leg odometry (OnboardController.hip_x_m). */
+static double mw_hip_x(const mw_controller *c, const mw_readings *r)
+{
+    int stance = (int)c->ks[MW_KS_STANCE];
+    if (r->has_hip_x) {
+        return r->hip_x_m;
+    }
+    return c->ankle_x + mw_ankle_behind_hip(r->body_rad, stance == 1 ? r->hip_r_rad : r->hip_l_rad,
+                                            stance == 1 ? r->knee_r_rad : r->knee_l_rad);
+}
+
+/* The "decision" work of the step starting now: |swing torque| (clipped) x |thigh rates'
+ * difference| x the control step (task.episode.Episode.step). */
+static void mw_decision_work(mw_controller *c)
+{
+    double tau = fabs(mw_actions[c->action]);
+    if (tau > MW_TORQUE_LIMIT_NM) {
+        tau = MW_TORQUE_LIMIT_NM;
+    }
+    c->decision_work = tau * fabs(c->state[3] - c->state[1]) * MW_CONTROL_DT_S;
+}
+
+/* The trainer's reward of the control step (task.rewards.RewardScheme.reward). */
+static double mw_reward(const mw_controller *c, double hip_dx)
+{
+    const double *out = c->out;
+    double work, r;
+#if MW_WORK_MEASURE == 1
+    work = -c->pw0 + c->ks[MW_KS_POSITIVE_WORK];
+#elif MW_WORK_MEASURE == 2
+    work = c->decision_work;
+#else
+    work = out[MW_OUT_WORK];
+#endif
+    r = MW_PER_FOOTSTEP * out[MW_OUT_FOOTSTEPS] + MW_PER_METER * out[MW_OUT_STEP_LENGTH] + MW_PER_JOULE * work +
+        MW_PER_SECOND * MW_CONTROL_DT_S;
+    if (hip_dx < 0.0) {
+        r += MW_BACKWARD_PER_SECOND * MW_CONTROL_DT_S;
+    }
+    return r;
+}
+
+/* Which of two ends wins (OUTCOME_ORDER: fall, blow-up, footsteps, timeout, floor end). */
+static int mw_first_end(int a, int b)
+{
+    if (a == MW_GOING) {
+        return b;
+    }
+    if (b == MW_GOING) {
+        return a;
+    }
+    return a < b ? a : b;
+}
+
+/* OnboardController._end_control_step. */
+static void mw_end_control_step(mw_controller *c, const mw_readings *r, int end)
+{
+    mw_learner *l = &c->learn;
+    int outcome = end, i;
+    c->control_steps += 1;
+    c->reward = mw_reward(c, mw_hip_x(c, r) - c->x0);
+    if (c->ks[MW_KS_FOOTSTEPS] >= MW_MAX_FOOTSTEPS) {
+        outcome = mw_first_end(outcome, MW_END_FOOTSTEPS);
+    } else if ((double)c->control_steps * MW_CONTROL_DT_S >= MW_TIMEOUT_S) {
+        outcome = mw_first_end(outcome, MW_END_TIMED_OUT);
+    }
+    if (!(outcome != MW_GOING && outcome == MW_END_BLEW_UP)) {
+        mw_stance_swing_state(r, (int)c->ks[MW_KS_STANCE], c->state);
+        if (!mw_state_finite(c->state)) {
+            /* Garbage readings: end as a fault, without learning from them. */
+            outcome = MW_END_BLEW_UP;
+        }
+    }
+    if (outcome == MW_GOING) {
+        double t = l->learning_time_s + (double)c->control_steps * MW_CONTROL_DT_S;
+        mw_learn_step(c, c->reward, MW_CONTINUE, mw_epsilon_at(t));
+    } else {
+        if (outcome == MW_END_BLEW_UP) {
+            mw_clear_trace(l);
+            l->discarded += 1;
+        } else {
+            int terminal = outcome == MW_END_FELL || outcome == MW_END_FOOTSTEPS;
+            mw_learn_step(c, c->reward, terminal ? MW_TERMINAL : MW_TRUNCATED, 0.0);
+        }
+        l->learning_time_s += (double)c->control_steps * MW_CONTROL_DT_S;
+        l->learning_runs += 1;
+        l->runs_on_board += 1;
+    }
+    for (i = 0; i < MW_OUT_SIZE; ++i) {
+        c->out[i] = 0.0;
+    }
+    c->ticks = 0;
+    c->x0 = mw_hip_x(c, r);
+    c->pw0 = c->ks[MW_KS_POSITIVE_WORK];
+    if (outcome == MW_GOING) {
+        mw_set_torque(c);
+        mw_decision_work(c);
+    } else {
+        c->outcome = outcome;
+        c->stopped = 1;
+        c->torque_nm = 0.0;
+    }
+}
+
+/* ------------------------------------------------------------------ what was learned, saved */
+typedef struct {
+    int (*write)(void *ctx, const void *data, size_t n);
+    void *ctx;
+    int failed;
+} mw_sink;
+
+static void mw_put(mw_sink *s, const void *data, size_t n)
+{
+    if (!s->failed && s->write(s->ctx, data, n) != 0) {
+        s->failed = 1;
+    }
+}
+
+static void mw_puts(mw_sink *s, const char *text)
+{
+    mw_put(s, text, strlen(text));
+}
+
+static void mw_put_uint(mw_sink *s, uint64_t v)
+{
+    char digits[24];
+    int n = 0;
+    do {
+        digits[sizeof digits - 1 - n++] = (char)('0' + (int)(v % 10u));
+        v /= 10u;
+    } while (v != 0u);
+    mw_put(s, &digits[sizeof digits - n], (size_t)n);
+}
+
+/* A quoted "0x" and 16 hex digits per word. */
+static void mw_put_hex(mw_sink *s, const uint64_t *words, int n_words)
+{
+    static const char hex[] = "0123456789abcdef";
+    char text[2 + 16 * 2 + 2];
+    int w, k, n = 0;
+    text[n++] = '"';
+    text[n++] = '0';
+    text[n++] = 'x';
+    for (w = 0; w < n_words; ++w) {
+        for (k = 15; k >= 0; --k) {
+            text[n++] = hex[(words[w] >> (4 * k)) & 0xfu];
+        }
+    }
+    text[n++] = '"';
+    mw_put(s, text, (size_t)n);
+}
+
+static void mw_field(mw_sink *s, const char *name)
+{
+    mw_puts(s, ", \"");
+    mw_puts(s, name);
+    mw_puts(s, "\": ");
+}
+
+int mw_save_state(const mw_controller *c, int (*write)(void *ctx, const void *data, size_t n), void *ctx)
+{
+    const mw_learner *l = &c->learn;
+    const uint16_t probe = 1;
+    mw_sink s;
+    uint64_t bits, words[2], sum = 0;
+    uint32_t i;
+    s.write = write;
+    s.ctx = ctx;
+    s.failed = 0;
+    /* The table's checksum (metawalker.runtime.robotstate.table_checksum). */
+    for (i = 0; i < MW_TABLE_SIZE; ++i) {
+        double w = (double)mw_weights[i];
+        memcpy(&bits, &w, sizeof bits);
+        sum += mw_mix(bits ^ ((uint64_t)i + 1u) * MW_GOLDEN);
+    }
+    mw_puts(&s, "metawalker-robot-state 1\n{\"policy\": ");
+    mw_puts(&s, mw_policy_json);
+    memcpy(&bits, &l->learning_time_s, sizeof bits);
+    mw_field(&s, "learning_time_s_bits");
+    mw_put_hex(&s, &bits, 1);
+    mw_field(&s, "learning_runs");
+    mw_put_uint(&s, (uint64_t)l->learning_runs);
+    mw_field(&s, "runs_on_board");
+    mw_put_uint(&s, (uint64_t)l->runs_on_board);
+    mw_field(&s, "discarded");
+    mw_put_uint(&s, (uint64_t)l->discarded);
+    mw_field(&s, "random_draws");
+    mw_put_uint(&s, l->draws);
+    words[0] = l->rng.state_hi;
+    words[1] = l->rng.state_lo;
+    mw_field(&s, "rng_state");
+    mw_put_hex(&s, words, 2);
+    words[0] = l->rng.inc_hi;
+    words[1] = l->rng.inc_lo;
+    mw_field(&s, "rng_inc");
+    mw_put_hex(&s, words, 2);
+    mw_field(&s, "table_size");
+    mw_put_uint(&s, (uint64_t)MW_TABLE_SIZE);
+    mw_field(&s, "table_bits");
+    mw_put_uint(&s, (uint64_t)MW_WEIGHT_BITS);
+    mw_field(&s, "byte_order");
+    mw_puts(&s, *(const unsigned char *)&probe == 1 ? "\"little\"" : "\"big\"");
+    mw_field(&s, "weights_checksum");
+    mw_put_hex(&s, &sum, 1);
+    mw_puts(&s, "}\n");
+    for (i = 0; i < MW_TABLE_SIZE; ++i) {
+        double w = (double)mw_weights[i];
+        mw_put(&s, &w, sizeof w);
+    }
+    return s.failed;
+}
+#endif
+
 mw_command mw_start(mw_controller *c, const mw_readings *r, int stance_right)
 {
     int stance = stance_right ? 1 : 0;
+#if MW_LEARNING
+    mw_clear_trace(&c->learn);
+    memset(c, 0, offsetof(mw_controller, learn));
+#else
     memset(c, 0, sizeof *c);
+#endif
     c->ks[MW_KS_STANCE] = stance;
     c->ks[stance == 0 ? MW_KS_SWITCH_L : MW_KS_SWITCH_R] = 1.0;
     c->ks[MW_KS_UNLATCH_TIMER] = -1.0;
@@ -252,39 +704,84 @@ mw_command mw_start(mw_controller *c, const mw_readings *r, int stance_right)
     c->latches[0] = c->latches[1] = 1;
     c->prev = *r;
     mw_stance_swing_state(r, stance, c->state);
+#if MW_LEARNING
+    c->x0 = mw_hip_x(c, r);
+    if (!mw_state_finite(c->state)) {
+        c->outcome = MW_END_BLEW_UP;
+        c->stopped = 1;
+        return mw_command_now(c);
+    }
+    mw_learn_step(c, 0.0, MW_BEGIN, mw_epsilon_at(c->learn.learning_time_s));
+    mw_set_torque(c);
+    mw_decision_work(c);
+#else
     c->action = mw_greedy_action(c->state, NULL);
     mw_set_torque(c);
+#endif
     return mw_command_now(c);
 }
 
 mw_command mw_physics_tick(mw_controller *c, const mw_readings *r)
 {
+    int fell;
+#if MW_LEARNING
+    double touchdowns = c->ks[MW_KS_TOUCHDOWNS];
+#endif
     if (c->stopped) {
         return mw_command_now(c);
     }
-    if (mw_logic_tick(c, r)) {
-        c->stopped = 1;
-        c->torque_nm = 0.0;
+    fell = mw_logic_tick(c, r);
+#if MW_LEARNING
+    if (c->ks[MW_KS_TOUCHDOWNS] != touchdowns) {
+        /* Leg odometry: the new stance ankle is where the landing foot came down. */
+        c->ankle_x += mw_step_length(&c->prev, (int)c->ks[MW_KS_STANCE]);
     }
+#endif
     c->prev = *r;
     c->ticks += 1;
+    if (fell) {
+#if MW_LEARNING
+        mw_end_control_step(c, r, MW_END_FELL);
+#else
+        c->outcome = MW_END_FELL;
+        c->stopped = 1;
+        c->torque_nm = 0.0;
+#endif
+    }
+    return mw_command_now(c);
+}
+
+mw_command mw_control_tick_end(mw_controller *c, const mw_readings *r, int end)
+{
+    if (c->stopped) {
+        return mw_command_now(c);
+    }
+#if MW_LEARNING
+    mw_end_control_step(c, r, end);
+#else
+    mw_stance_swing_state(r, (int)c->ks[MW_KS_STANCE], c->state);
+    if (end != MW_GOING || !mw_state_finite(c->state)) {
+        c->outcome = end != MW_GOING ? end : MW_END_BLEW_UP;
+        c->stopped = 1;
+        c->torque_nm = 0.0;
+        return mw_command_now(c);
+    }
+    c->action = mw_greedy_action(c->state, NULL);
+    mw_set_torque(c);
+    {
+        int i;
+        for (i = 0; i < MW_OUT_SIZE; ++i) {
+            c->out[i] = 0.0;
+        }
+    }
+    c->ticks = 0;
+#endif
     return mw_command_now(c);
 }
 
 mw_command mw_control_tick(mw_controller *c, const mw_readings *r)
 {
-    int i;
-    if (c->stopped) {
-        return mw_command_now(c);
-    }
-    mw_stance_swing_state(r, (int)c->ks[MW_KS_STANCE], c->state);
-    c->action = mw_greedy_action(c->state, NULL);
-    mw_set_torque(c);
-    for (i = 0; i < MW_OUT_SIZE; ++i) {
-        c->out[i] = 0.0;
-    }
-    c->ticks = 0;
-    return mw_command_now(c);
+    return mw_control_tick_end(c, r, MW_GOING);
 }
 
 mw_command mw_tick(mw_controller *c, const mw_readings *r)

@@ -11,6 +11,18 @@
  *   metawalker_test bench FILE [N]    times mw_greedy_action over the states of FILE, N rounds
  *   metawalker_test bench-ticks FILE [N]  times mw_tick over the readings of FILE, N rounds:
  *                                     microseconds per control step (its hardware ticks included)
+ *   metawalker_test learn FILE [OUT]  (a learning export) one line per event: an op and 14 numbers
+ *                                     (the 13 above and the hip's position, nan when unmeasured);
+ *                                     op 0 / 1 starts an episode on the left / right leg, 2 is a
+ *                                     tick, 3 ends the control step as a fault (MW_END_BLEW_UP),
+ *                                     4 a tick whose control step ends with the floor
+ *                                     (MW_END_FLOOR_ENDED); prints after every line the torque,
+ *                                     latches, footsteps, stance, then 1 if a control step ended,
+ *                                     its reward, the exploration rate, the action, 1 if it
+ *                                     explored, the trace's length and the outcome; writes what
+ *                                     was learned to OUT (`metawalker import OUT --out P.npz`)
+ *   metawalker_test random N          (a learning export) the first N numbers of the exploration
+ *                                     stream, one a line
  *   metawalker_test info              the policy's sizes
  *
  * Numbers are printed with 17 significant digits (exact for doubles).
@@ -67,8 +79,61 @@ static mw_readings to_readings(const double *x)
     r.knee_rate_l_rps = x[10];
     r.knee_rate_r_rps = x[11];
     r.fallen = x[12] != 0.0;
+    r.has_hip_x = 0;
+    r.hip_x_m = 0.0;
     return r;
 }
+
+#if MW_LEARNING
+static int write_file(void *ctx, const void *data, size_t n)
+{
+    return fwrite(data, 1, n, (FILE *)ctx) == n ? 0 : 1;
+}
+
+/* The learning replay: see the usage above. */
+static int learn(const char *path, const char *state_out)
+{
+    static mw_controller c;
+    long n, i;
+    double *x = read_numbers(path, 15, &n);
+    mw_init(&c);
+    for (i = 0; i < n; ++i) {
+        const double *row = &x[i * 15];
+        int op = (int)row[0], steps = c.control_steps, ended = c.outcome, control;
+        mw_readings r = to_readings(row + 1);
+        mw_command cmd;
+        r.has_hip_x = row[14] == row[14];
+        r.hip_x_m = r.has_hip_x ? row[14] : 0.0;
+        if (op == 0 || op == 1) {
+            cmd = mw_start(&c, &r, op);
+            steps = c.control_steps;
+            ended = c.outcome;
+        } else if (op == 3) {
+            cmd = mw_control_tick_end(&c, &r, MW_END_BLEW_UP);
+        } else {
+            cmd = mw_physics_tick(&c, &r);
+            if (!c.stopped && (op == 4 || c.ticks == MW_TICKS_PER_CONTROL)) {
+                cmd = mw_control_tick_end(&c, &r, op == 4 ? MW_END_FLOOR_ENDED : MW_GOING);
+            }
+        }
+        control = steps != c.control_steps || ended != c.outcome;
+        printf("%.17g %d %d %d %d %d %.17g %.17g %d %d %d %d\n", cmd.hip_torque_nm, cmd.knee_latch_l,
+               cmd.knee_latch_r, (int)c.ks[MW_KS_FOOTSTEPS], (int)c.ks[MW_KS_STANCE], control, c.reward, c.epsilon, c.action, c.explored,
+               c.learn.n_trace, c.outcome);
+    }
+    printf("learned %.17g %ld %ld %lu\n", c.learn.learning_time_s, c.learn.learning_runs, c.learn.discarded,
+           (unsigned long)c.learn.draws);
+    free(x);
+    if (state_out != NULL) {
+        FILE *f = fopen(state_out, "wb");
+        if (f == NULL || mw_save_state(&c, write_file, f) != 0 || fclose(f) != 0) {
+            fprintf(stderr, "metawalker_test: cannot write %s\n", state_out);
+            return 1;
+        }
+    }
+    return 0;
+}
+#endif
 
 static void print_command(const mw_controller *c, mw_command cmd)
 {
@@ -87,8 +152,25 @@ int main(int argc, char **argv)
         return 0;
     }
     if (argc < 3) {
-        fprintf(stderr, "usage: %s states|ticks|bench|bench-ticks|info FILE [R|N]\n", argv[0]);
+        fprintf(stderr, "usage: %s states|ticks|bench|bench-ticks|learn|info FILE [R|N|OUT]\n", argv[0]);
         return 2;
+    }
+    if (strcmp(argv[1], "learn") == 0 || strcmp(argv[1], "random") == 0) {
+#if MW_LEARNING
+        if (strcmp(argv[1], "random") == 0) {
+            static mw_controller c;
+            long k, count = atol(argv[2]);
+            mw_init(&c);
+            for (k = 0; k < count; ++k) {
+                printf("%.17g\n", mw_random(&c.learn.rng));
+            }
+            return 0;
+        }
+        return learn(argv[2], argc > 3 ? argv[3] : NULL);
+#else
+        fprintf(stderr, "metawalker_test: learn and random need a learning export (metawalker export --learning)\n");
+        return 2;
+#endif
     }
     rounds = argc > 3 ? atol(argv[3]) : 20;
     if (strcmp(argv[1], "states") == 0 || strcmp(argv[1], "bench") == 0) {

@@ -1,0 +1,274 @@
+"""The learning C controller (``export --c --learning``) against the simulator's learner, bit for bit.
+
+The simulator's own learning loop (``LearningController`` over the Numba-compiled
+Watkins' Q(lambda)) runs episodes that are recorded as the hardware saw them;
+the compiled C learner, given those readings, must give the same torques, knee
+latches, footsteps, rewards, exploration, trace cuts, learning time and final
+weights, and what it saves must import as a policy file with those weights.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from metawalker.cli import main
+from metawalker.io.policyfile import Policy, load_policy
+from metawalker.learning.qlambda import LearningController, QLambdaAgent, agent_rng
+from metawalker.learning.tilecoding import TileCodingConfig
+from metawalker.runs import RunConfig, make_episode
+from metawalker.runtime.cexport import BUILD, export_c
+from metawalker.runtime.robotstate import RobotStateError, import_robot_state, read_robot_state
+from metawalker.sim.walker import InitialCondition
+from metawalker.task.spec import Outcome
+from recorded_walks import Walk, fresh_policy, record
+
+CC = next((shutil.which(c) for c in ("cc", "gcc", "clang") if shutil.which(c)), None)
+pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler (cc, gcc or clang) on this machine")
+
+SMALL = TileCodingConfig(table_size=2**14)
+"""A small table: the export compiles in a second."""
+
+FLAT = InitialCondition()
+
+
+def build(policy: Policy, out: Path, **options: object) -> Path:
+    """Export ``policy`` as a learning controller and compile its test program."""
+    export_c(policy, out, learning=True, **options)
+    command = BUILD.replace("cc ", f"{CC} ", 1) + " -Wall -Wextra -pedantic -Werror -o metawalker_test"
+    done = subprocess.run(command, shell=True, cwd=out, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr
+    return out / "metawalker_test"
+
+
+def _spy(agent: QLambdaAgent) -> list[tuple[str, int, bool, int]]:
+    """After every call into the agent: (call, action, explored, trace length)."""
+    calls: list[tuple[str, int, bool, int]] = []
+    for name in ("begin", "step", "end", "abort"):
+        method = getattr(agent, name)
+
+        def spied(*args, _name=name, _method=method, **kwargs):
+            a = _method(*args, **kwargs)
+            calls.append((_name, -1 if a is None else int(a), agent.last_action_explored, agent.trace_length))
+            return a
+
+        setattr(agent, name, spied)
+    return calls
+
+
+def simulate(policy_file: Path, starts: list[tuple[str, InitialCondition]]):
+    """The simulator's learner (compiled) through ``starts``, recorded."""
+    policy = load_policy(policy_file)
+    config = RunConfig.from_dict(policy.config)
+    agent = QLambdaAgent(policy.coder, config.learner, config.seed, weights=policy.weights, init=policy.init)
+    calls = _spy(agent)
+    learner = LearningController(agent, 1.0 / config.control_hz, policy.metadata["learning_time_s"])
+    walks = [record(make_episode(config, terrain), learner, initial) for terrain, initial in starts]
+    return walks, agent, learner, calls
+
+
+def script(walks: list[Walk], path: Path) -> tuple[Path, list[int]]:
+    """The walks as the C test program's ``learn`` input (op and 14 numbers per line), and the
+    line of each episode's start."""
+    rows: list[list[float]] = []
+    starts: list[int] = []
+
+    def row(op: int, r) -> None:
+        rows.append([op, *(np.nan if v is None else float(v) for v in r)])
+
+    for walk in walks:
+        starts.append(len(rows))
+        row(0 if walk.stance == "L" else 1, walk.start)
+        ends = walk.step_ends
+        last_begin = ends[-2] if len(ends) > 1 else 0
+        if walk.outcome is Outcome.BLEW_UP:
+            for r in walk.ticks[:last_begin]:
+                row(2, r)
+            row(3, walk.ticks[ends[-1] - 1])
+            continue
+        for r in walk.ticks[: ends[-1] - 1]:
+            row(2, r)
+        row(4 if walk.outcome is Outcome.FLOOR_ENDED else 2, walk.ticks[ends[-1] - 1])
+    np.savetxt(path, np.array(rows), fmt="%.17g")
+    return path, starts
+
+
+def run_learner(program: Path, walks: list[Walk], tmp_path: Path) -> tuple[np.ndarray, list[str], list[int]]:
+    """The C learner through ``walks``: its printed lines, its summary line, the episodes' first lines;
+    it saves its state to ``tmp_path / "robot.state"``."""
+    path, starts = script(walks, tmp_path / "script.txt")
+    done = subprocess.run(
+        [str(program), "learn", str(path), str(tmp_path / "robot.state")],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        check=True,
+    )
+    lines = [line.split() for line in done.stdout.splitlines()]
+    return np.array(lines[:-1], dtype=float), lines[-1], starts
+
+
+def check(program: Path, policy_file: Path, starts, tmp_path: Path) -> tuple[list[Walk], QLambdaAgent]:
+    """Run the C learner on the simulator's walks; assert it learned what the simulator did."""
+    walks, agent, learner, calls = simulate(policy_file, starts)
+    out, summary, starts_rows = run_learner(program, walks, tmp_path)
+    control = out[out[:, 5] == 1]
+    # The torques, latches and footsteps of every tick of every episode.
+    for walk, s in zip(walks, starts_rows, strict=True):
+        assert out[s, 0] == walk.torques[0]
+        if walk.outcome is not Outcome.BLEW_UP:
+            n = walk.step_ends[-1]
+            np.testing.assert_array_equal(out[s + 1 : s + 1 + n, 1:3], np.array(walk.latches, dtype=float))
+    # Every control step's reward (a blow-up's last is the simulator's, of physics the robot never saw).
+    rewards = [r for w in walks for r in w.rewards]
+    seen = [
+        not (w.outcome is Outcome.BLEW_UP and k == len(w.rewards) - 1)
+        for w in walks
+        for k in range(len(w.rewards))
+    ]
+    np.testing.assert_array_equal(control[seen, 6], np.array(rewards)[seen])
+    torques = [t for w in walks for t in w.torques[1:]]
+    going = control[control[:, 11] == 0]
+    np.testing.assert_array_equal(going[:, 0], torques)  # the torque chosen after each step
+    # Exploration and trace cuts: the action, whether it explored, the trace's length, each call.
+    choices = [(a, e, n) for name, a, e, n in calls if name in ("begin", "step")]
+    c_choices = []
+    for k, r in enumerate(out):
+        if k in starts_rows or (r[5] == 1 and r[11] == 0):
+            c_choices.append((int(r[8]), bool(r[9]), int(r[10])))
+    assert c_choices == choices
+    assert sum(e for _, e, _ in choices) >= 1  # it explored and cut its trace
+    ends = [int(r[11]) for r in control if r[11] != 0]
+    assert len(ends) == len(walks)
+    assert float(summary[1]) == learner.learning_time_s
+    state = read_robot_state(tmp_path / "robot.state")
+    assert state.weights.tobytes() == agent.weights.tobytes()  # the final weights, bit for bit
+    assert state.learning_time_s == learner.learning_time_s
+    assert state.runs_on_board == len(walks) and state.discarded == learner.blowups
+    assert state.random_draws == 2 * len(choices)
+    return walks, agent
+
+
+@pytest.fixture(scope="module")
+def learned_program(learned_policy_file: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return build(load_policy(learned_policy_file), tmp_path_factory.mktemp("clearn"))
+
+
+def test_the_c_random_stream_is_numpys(learned_program: Path, learned_policy_file: Path) -> None:
+    done = subprocess.run(
+        [str(learned_program), "random", "5000"], capture_output=True, text=True, check=True
+    )
+    seed = load_policy(learned_policy_file).config["seed"]
+    np.testing.assert_array_equal(np.array(done.stdout.split(), dtype=float), agent_rng(seed).random(5000))
+
+
+def test_the_c_learner_learns_as_the_simulator_over_ten_episodes(
+    learned_program: Path, learned_policy_file: Path, tmp_path: Path
+) -> None:
+    """Ten episodes in a row from the learned walker: falls, footstep limits, exploration."""
+    starts = [
+        ("flat", FLAT),
+        ("tiles:1:3", FLAT),
+        ("flat", InitialCondition(stance="R")),
+        ("flat", InitialCondition(0.2, -0.45, 0.6)),
+        ("flat", FLAT),
+        ("tiles:1:5", InitialCondition(stance="R")),
+        ("flat", InitialCondition(0.15, -0.5, 0.5)),
+        ("flat", FLAT),
+        ("flat", InitialCondition(stance="R")),
+        ("tiles:0.5:2", FLAT),
+    ]
+    walks, agent = check(learned_program, learned_policy_file, starts, tmp_path)
+    assert len(walks) == 10
+    assert {Outcome.FOOTSTEPS, Outcome.FELL} <= {w.outcome for w in walks}, [w.outcome for w in walks]
+    # Home again: a policy file with the weights learned on board.
+    out = tmp_path / "home.npz"
+    assert main(["import", str(tmp_path / "robot.state"), "--out", str(out), "--json"]) == 0
+    home, start = load_policy(out), load_policy(learned_policy_file)
+    assert home.weights.tobytes() == agent.weights.tobytes()
+    assert home.config == start.config and home.init == start.init
+    assert home.metadata["learning_runs"] == start.metadata["learning_runs"] + 10
+    assert home.metadata["learning_time_s"] > start.metadata["learning_time_s"]
+
+
+@pytest.mark.parametrize(
+    ("problem", "work_measure", "timeout_s"),
+    [
+        ("cot", "positive", 1.2),
+        ("speed", "motor", 1.0),
+        ("speed_cot", "decision", 1.0),
+        ("walk", "motor", 0.6),
+    ],
+)
+def test_every_problems_rewards_and_ends(
+    problem: str, work_measure: str, timeout_s: float, tmp_path: Path
+) -> None:
+    """Fresh learners on a small table: per-metre, per-joule (each work measure), per-second rewards,
+    timeouts that bootstrap, falls, from both legs."""
+    path = fresh_policy(
+        tmp_path / "p.npz",
+        problem=problem,
+        seed=40,
+        episode_timeout_s=timeout_s,
+        work_measure=work_measure,
+        tiles=SMALL,
+    )
+    program = build(load_policy(path), tmp_path / "c")
+    starts = [
+        ("flat", FLAT),
+        ("flat", InitialCondition(stance="R")),
+        ("flat", InitialCondition(0.2, -0.4, 0.7)),
+    ]
+    walks, _ = check(program, path, starts, tmp_path)
+    assert Outcome.TIMED_OUT in {w.outcome for w in walks}
+
+
+def test_a_float32_table_learns_within_rounding(tmp_path: Path) -> None:
+    path = fresh_policy(tmp_path / "p.npz", problem="cot", seed=41, episode_timeout_s=1.2, tiles=SMALL)
+    program = build(load_policy(path), tmp_path / "c", weights="float32")
+    walks, agent, _, _ = simulate(path, [("flat", FLAT)])
+    run_learner(program, walks, tmp_path)
+    state = read_robot_state(tmp_path / "robot.state")
+    assert state.table_bits == 32
+    np.testing.assert_allclose(state.weights, agent.weights, rtol=0, atol=1e-5)
+
+
+def test_a_learning_export_refuses_half_precision_and_a_greedy_seed(
+    learned_policy_file: Path, tmp_path: Path
+) -> None:
+    policy = load_policy(learned_policy_file)
+    with pytest.raises(ValueError, match="float64 or float32"):
+        export_c(policy, tmp_path, learning=True, weights="float16")
+    with pytest.raises(ValueError, match="--learning"):
+        export_c(policy, tmp_path, seed=3)
+
+
+def test_a_damaged_robot_state_is_refused(tmp_path: Path, capsys) -> None:
+    path = fresh_policy(tmp_path / "p.npz", problem="walk", seed=42, episode_timeout_s=0.6, tiles=SMALL)
+    program = build(load_policy(path), tmp_path / "c")
+    walks, _, _, _ = simulate(path, [("flat", FLAT)])
+    run_learner(program, walks, tmp_path)
+    state = tmp_path / "robot.state"
+    data = state.read_bytes()
+    for name, damaged in [
+        ("truncated", data[:-8]),
+        ("flipped", data[:-3] + bytes([data[-3] ^ 1]) + data[-2:]),
+        ("not a state", b"PK\x03\x04" + data[4:]),
+    ]:
+        bad = tmp_path / f"{name}.state"
+        bad.write_bytes(damaged)
+        with pytest.raises(RobotStateError):
+            read_robot_state(bad)
+        assert main(["import", str(bad), "--out", str(tmp_path / "x.npz")]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "metawalker import" in err
+    assert not (tmp_path / "x.npz").exists()
+    written, read = import_robot_state(state, tmp_path / "ok.npz")
+    assert read.runs_on_board == 1 and load_policy(written).metadata["learning_runs"] == 1
+    header = json.loads(data.split(b"\n")[1])
+    assert header["policy"]["checksum"] == load_policy(path).metadata["checksum"]
