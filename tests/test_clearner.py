@@ -272,3 +272,53 @@ def test_a_damaged_robot_state_is_refused(tmp_path: Path, capsys) -> None:
     assert read.runs_on_board == 1 and load_policy(written).metadata["learning_runs"] == 1
     header = json.loads(data.split(b"\n")[1])
     assert header["policy"]["checksum"] == load_policy(path).metadata["checksum"]
+
+
+# --------------------------------------------------------------------------- closed loop, own process
+def _sim_link(policy: Policy):
+    from metawalker.sim.link import SimLink
+
+    return SimLink(make_episode(RunConfig.from_dict(policy.config), "flat").walker)
+
+
+def test_the_c_controller_in_its_own_process_learns_the_in_process_walk(tmp_path: Path) -> None:
+    """Unpaced (no command late): the learning walk over a pipe is the in-process runtime's, bit for bit."""
+    from metawalker.runtime import OnboardController, run_loop
+    from metawalker.runtime.cloop import CControllerProcess, build_robot_program, run_c_loop
+
+    path = fresh_policy(tmp_path / "p.npz", problem="cot", seed=43, episode_timeout_s=2.0, tiles=SMALL)
+    policy = load_policy(path)
+    program = build_robot_program(policy, tmp_path / "c", learning=True)
+    python_link, c_link = _sim_link(policy), _sim_link(policy)
+    ctl = OnboardController(policy, keep_learning=True)
+    expected = run_loop(python_link, ctl, 6.0)
+    process = CControllerProcess(program, tmp_path / "robot.state")
+    try:
+        got = run_c_loop(c_link, process, 6.0, realtime=False, restart_after_end=True)
+        process.save()
+    finally:
+        process.close()
+    assert got.episodes == expected.episodes >= 3 and got.outcomes == expected.outcomes
+    assert (got.ticks, got.footsteps, got.motor_work_j) == (
+        expected.ticks,
+        expected.footsteps,
+        expected.motor_work_j,
+    )
+    assert got.distance_m == expected.distance_m
+    assert c_link.walker.data.qpos.tobytes() == python_link.walker.data.qpos.tobytes()
+    assert read_robot_state(tmp_path / "robot.state").weights.tobytes() == ctl.weights.tobytes()
+    assert got.late_commands == 0 and got.compute_us["max"] > 0
+
+
+def test_onboard_runs_the_c_runtime_paced_and_brings_the_policy_home(tmp_path: Path, capsys) -> None:
+    path = fresh_policy(tmp_path / "p.npz", problem="walk", seed=44, episode_timeout_s=2.0, tiles=SMALL)
+    out = tmp_path / "home.npz"
+    argv = ["onboard", "--link", "sim", "--runtime", "c", "--policy", str(path), "--seconds", "2"]
+    assert main([*argv, "--keep-learning", "--save", str(out), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["runtime"] == "c" and r["realtime"] and r["ticks"] == 4000
+    assert r["latency_us"]["max"] >= r["latency_us"]["p50"] > 0
+    assert r["late_commands"] == r["late_compute"] + r["late_hardware"] + r["late_preempted"]
+    assert load_policy(out).metadata["learning_runs"] == r["episodes"] - (r["outcome"] == "time")
+    assert main([*argv, "--no-realtime"]) == 0  # greedy
+    assert "onboard on the sim link (greedy" in capsys.readouterr().out

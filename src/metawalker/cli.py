@@ -1038,11 +1038,13 @@ def cmd_onboard(args: argparse.Namespace) -> int:
         policy = load_policy(args.policy)
     except PolicyFileError as exc:
         raise UsageError(f"{name}: {exc}") from None
-    try:
-        ctl = OnboardController(policy, keep_learning=args.keep_learning, seed=args.seed)
-    except ValueError as exc:
-        raise UsageError(f"{name}: {exc}") from None
-    tick_ms = ctl.physics_dt_s * 1e3
+    ctl = None
+    if args.runtime == "python":
+        try:
+            ctl = OnboardController(policy, keep_learning=args.keep_learning, seed=args.seed)
+        except ValueError as exc:
+            raise UsageError(f"{name}: {exc}") from None
+    tick_ms = float(policy.task_spec().physics_dt_s) * 1e3
     delay_steps = round(args.delay_ms / tick_ms)
     if abs(delay_steps * tick_ms - args.delay_ms) > 1e-9 * max(1.0, args.delay_ms):
         raise UsageError(
@@ -1059,14 +1061,18 @@ def cmd_onboard(args: argparse.Namespace) -> int:
             f"torque {r.last_torque_nm:+6.3f} N m  episodes {r.episodes}"
         )
         if r.realtime:
-            line += f"  missed {r.missed_deadlines}"
+            line += f"  missed {r.missed_deadlines}" if ctl is not None else f"  late {r.late_commands}"
         if live_tty:
             print("\r" + line, end="", file=live, flush=True)
         else:
             print(line, file=live, flush=True)
 
     try:
-        report = run_loop(link, ctl, args.seconds, realtime=args.realtime, on_second=on_second)
+        if ctl is None:
+            report, saved = _onboard_c(args, policy, link, on_second)
+        else:
+            report = run_loop(link, ctl, args.seconds, realtime=args.realtime, on_second=on_second)
+            saved = str(ctl.save(args.save)) if args.save else None
     finally:
         link.close()
     if live_tty:
@@ -1074,14 +1080,15 @@ def cmd_onboard(args: argparse.Namespace) -> int:
     result = {
         "policy": str(args.policy),
         "link": args.link,
+        "runtime": args.runtime,
         "keep_learning": args.keep_learning,
         "tick_ms": tick_ms,
         "delay_steps": delay_steps,
         "noise": args.noise,
         **report.to_dict(),
     }
-    if args.save:
-        result["saved"] = str(ctl.save(args.save))
+    if saved is not None:
+        result["saved"] = saved
 
     def human(r: dict[str, Any]) -> str:
         lines = [
@@ -1095,7 +1102,21 @@ def cmd_onboard(args: argparse.Namespace) -> int:
             f"  episodes           {r['episodes']} ({', '.join(r['outcomes']) or 'none ended'})",
             f"  outcome            {r['outcome']}",
         ]
-        if r["realtime"]:
+        if r["realtime"] and r["runtime"] == "c":
+            lat, comp = r["latency_us"], r["compute_us"]
+            lines += [
+                f"  latency            median {lat['p50']:.0f} us, 99.9 % {lat['p99.9']:.0f} us, "
+                f"max {lat['max']:.0f} us (readings out to command in; controller {r['scheduling']}, "
+                f"simulator {r['simulator_scheduling']})",
+                f"  controller compute mean {comp['mean']:.1f} us, max {comp['max']:.1f} us wall; "
+                f"CPU time max {r['compute_cpu_us']['max']:.1f} us (control tick "
+                f"{r['compute_control_max_us']:.1f} us), {r['compute_over_budget']} ticks over 10 % "
+                "of a tick",
+                f"  late commands      {r['late_commands']} of {r['ticks']} ticks held: "
+                f"{r['late_compute']} compute, {r['late_hardware']} simulator, "
+                f"{r['late_preempted']} preemption or transport",
+            ]
+        elif r["realtime"]:
             lines.append(
                 f"  missed deadlines   {r['missed_deadlines']} of {r['ticks']} ticks "
                 f"(worst {r['worst_late_ms']:.2f} ms late)"
@@ -1110,6 +1131,43 @@ def cmd_onboard(args: argparse.Namespace) -> int:
 
     _emit(result, args.json, human)
     return 0
+
+
+def _onboard_c(args: argparse.Namespace, policy: Any, link: Any, on_second: Any) -> tuple[Any, str | None]:
+    """``onboard --runtime c``: export, compile and run the C controller in its own process."""
+    import tempfile
+
+    from metawalker.runtime.cloop import CControllerProcess, build_robot_program, run_c_loop
+    from metawalker.runtime.robotstate import import_robot_state
+
+    name = "metawalker onboard"
+    with tempfile.TemporaryDirectory(prefix="metawalker-c-") as tmp:
+        try:
+            program = build_robot_program(policy, Path(tmp), learning=args.keep_learning, seed=args.seed)
+        except (RuntimeError, ValueError) as exc:
+            raise UsageError(f"{name}: {exc}") from None
+        state = Path(tmp) / "robot.state"
+        fifo = args.realtime and args.sched_fifo
+        cores = sorted(os.sched_getaffinity(0)) if fifo and hasattr(os, "sched_getaffinity") else []
+        process = CControllerProcess(
+            program, state, realtime_priority=fifo, cpu=cores[-1] if len(cores) > 1 else None
+        )
+        try:
+            report = run_c_loop(
+                link,
+                process,
+                args.seconds,
+                realtime=args.realtime,
+                restart_after_end=args.keep_learning,
+                on_second=on_second,
+                sched_fifo=fifo,
+            )
+            if args.keep_learning:
+                process.save()
+        finally:
+            process.close()
+        saved = str(import_robot_state(state, args.save)[0]) if args.save else None
+    return report, saved
 
 
 # --------------------------------------------------------------------------- bench
@@ -1369,6 +1427,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="Gaussian noise on every encoder angle (rad) and rate (rad/s)",
     )
     ob.add_argument("--noise-seed", type=int, default=0, help="seed of the sensor noise")
+    ob.add_argument(
+        "--runtime",
+        choices=["python", "c"],
+        default="python",
+        help="python: OnboardController in this process (default); c: the exported C controller, "
+        "compiled with cc, in a process of its own over pipes (late commands held)",
+    )
+    ob.add_argument(
+        "--sched-fifo",
+        action="store_true",
+        help="with --runtime c and --realtime: the simulator and the controller under SCHED_FIFO where "
+        "permitted, the controller on a core of its own",
+    )
     ob.add_argument("--json", action="store_true", help="print one JSON object (live lines go to stderr)")
     ob.set_defaults(func=cmd_onboard)
 

@@ -64,11 +64,21 @@ LEARNING_WEIGHTS = ("float64", "float32")
 WORK_MEASURE_CODES = {"motor": 0, "positive": 1, "decision": 2}
 """``MW_WORK_MEASURE``: what the per-joule reward charges (``task.rewards.WORK_MEASURES``)."""
 
-STATIC_FILES = ("metawalker_controller.h", "metawalker_controller.c", "metawalker_test.c")
+STATIC_FILES = (
+    "metawalker_controller.h",
+    "metawalker_controller.c",
+    "metawalker_test.c",
+    "metawalker_robot.c",
+)
 """The controller's code, the same for every policy (``metawalker/runtime/c``)."""
 
 BUILD = "cc -std=c99 -O2 -ffp-contract=off metawalker_controller.c metawalker_policy.c metawalker_test.c -lm"
 """A build line for the test program, in the export folder."""
+
+BUILD_ROBOT = (
+    "cc -std=c99 -O2 -ffp-contract=off metawalker_controller.c metawalker_policy.c metawalker_robot.c -lm"
+)
+"""A build line for the controller as a process of its own on a byte bus (POSIX), in the export folder."""
 
 
 @dataclass(frozen=True)
@@ -173,7 +183,9 @@ def _learning_settings(policy: Policy, seed: int | None) -> list[tuple[str, str,
 
 
 def _policy_json(policy: Policy, seed: int | None) -> str:
-    """What ``metawalker import`` needs of the policy the robot starts from, as one JSON line."""
+    """What ``metawalker import`` needs of the policy the robot starts from, as one JSON line:
+    config, initial-weight recipe, checksum, learning time and runs, summary, exploration seed,
+    the tile coder's SHA-256 and its actions (N m)."""
     meta = policy.metadata
     record = {
         "config": policy.config,
@@ -184,6 +196,7 @@ def _policy_json(policy: Policy, seed: int | None) -> str:
         "summary": meta.get("summary"),
         "exploration_seed": int(policy.config["seed"]) if seed is None else int(seed),
         "coder_sha256": coder_digest(policy.coder),
+        "actions": [float(a) for a in policy.coder.actions],
     }
     return json.dumps(record, sort_keys=True, allow_nan=False)
 
@@ -397,4 +410,12 @@ def export_c(
     return CExport(tuple(files), weights, weight_bytes, data_bytes)
 
 
-__all__ = ["BUILD", "DEFAULT_WEIGHTS", "WEIGHT_TYPES", "CExport", "export_c", "rounded_weights"]
+__all__ = [
+    "BUILD",
+    "BUILD_ROBOT",
+    "DEFAULT_WEIGHTS",
+    "WEIGHT_TYPES",
+    "CExport",
+    "export_c",
+    "rounded_weights",
+]

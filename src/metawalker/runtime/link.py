@@ -81,8 +81,8 @@ class RobotLink(Protocol):
 
 
 @dataclass
-class LoopReport:
-    """What :func:`run_loop` measured.
+class WalkReport:
+    """What a loop on a robot link measured of the walk.
 
     :param ticks: hardware ticks run.
     :param time_s: the robot's time (``ticks * tick_s``, s).
@@ -98,12 +98,6 @@ class LoopReport:
         time ran out during an episode.
     :param last_torque_nm: the last torque command (N m).
     :param realtime: paced to the wall clock.
-    :param missed_deadlines: ticks that finished after the start of the next one (paced only).
-    :param worst_late_ms: the largest lateness of a tick's end past its deadline (ms, paced only).
-    :param overruns: ticks whose own work (write, read, controller) took longer than a tick
-        (paced only): each one delays the ticks after it until the loop catches up.
-    :param mean_tick_us: mean wall time of a tick's work (us, paced only).
-    :param max_tick_ms: the longest tick's work (ms, paced only; a control tick).
     :param wall_s: wall-clock duration of the loop (s).
     """
 
@@ -119,16 +113,37 @@ class LoopReport:
     outcome: str = "time"
     last_torque_nm: float = 0.0
     realtime: bool = False
+    wall_s: float = 0.0
+
+    def finish(self, tick_s: float, footsteps: int, distance_m: float, work_j: float, mass_kg: float) -> None:
+        """Set the totals, the speed and the cost of transport of the loop's ``ticks``."""
+        self.time_s = self.ticks * tick_s
+        self.footsteps, self.distance_m, self.motor_work_j = int(footsteps), distance_m, work_j
+        self.speed_mps = distance_m / self.time_s if self.time_s > 0 else 0.0
+        self.cost_of_transport = work_j / (mass_kg * GRAVITY_MPS2 * distance_m) if distance_m > 0 else None
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict."""
+        return asdict(self)
+
+
+@dataclass
+class LoopReport(WalkReport):
+    """What :func:`run_loop` measured: :class:`WalkReport`, and when paced its timing.
+
+    :param missed_deadlines: ticks that finished after the start of the next one (paced only).
+    :param worst_late_ms: the largest lateness of a tick's end past its deadline (ms, paced only).
+    :param overruns: ticks whose own work (write, read, controller) took longer than a tick
+        (paced only): each one delays the ticks after it until the loop catches up.
+    :param mean_tick_us: mean wall time of a tick's work (us, paced only).
+    :param max_tick_ms: the longest tick's work (ms, paced only; a control tick).
+    """
+
     missed_deadlines: int = 0
     worst_late_ms: float = 0.0
     overruns: int = 0
     mean_tick_us: float = 0.0
     max_tick_ms: float = 0.0
-    wall_s: float = 0.0
-
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict."""
-        return asdict(self)
 
 
 def run_loop(
@@ -244,13 +259,8 @@ def run_loop(
     if realtime and report.ticks:
         report.mean_tick_us = busy / report.ticks * 1e6
         report.max_tick_ms = busy_max * 1e3
-    report.time_s = report.ticks * dt
-    report.footsteps, report.distance_m, report.motor_work_j = int(done_fs), done_dist, done_work
-    report.speed_mps = report.distance_m / report.time_s if report.time_s > 0 else 0.0
-    report.cost_of_transport = (
-        report.motor_work_j / (mass * GRAVITY_MPS2 * report.distance_m) if report.distance_m > 0 else None
-    )
+    report.finish(dt, done_fs, done_dist, done_work, mass)
     return report
 
 
-__all__ = ["LoopReport", "RobotLink", "run_loop"]
+__all__ = ["LoopReport", "RobotLink", "WalkReport", "run_loop"]

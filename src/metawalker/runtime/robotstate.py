@@ -32,9 +32,13 @@ from typing import Any
 
 import numpy as np
 
+from metawalker.configtools import ConfigError, from_dict
 from metawalker.io.policyfile import init_from_metadata, save_policy
 from metawalker.learning.qlambda import WeightInit
-from metawalker.learning.tilecoding import _GOLDEN, mix
+from metawalker.learning.tilecoding import TileCoder, TileCodingConfig, mix
+
+GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+"""The golden-ratio constant of the table checksum (SplitMix64's)."""
 
 MAGIC = b"metawalker-robot-state 1\n"
 """The first line of a robot-state file (format version 1)."""
@@ -78,7 +82,7 @@ def table_checksum(bits: np.ndarray) -> int:
     weights of SplitMix64's finaliser of each weight's bit pattern XOR (index + 1) x the golden ratio."""
     index = np.arange(1, bits.size + 1, dtype=np.uint64)
     with np.errstate(over="ignore"):
-        return int(np.sum(mix(bits.astype(np.uint64) ^ (index * _GOLDEN)), dtype=np.uint64))
+        return int(np.sum(mix(bits.astype(np.uint64) ^ (index * GOLDEN)), dtype=np.uint64))
 
 
 def _hex_int(header: dict[str, Any], name: str, bits: int, path: Path) -> int:
@@ -174,19 +178,20 @@ def import_robot_state(path: str | Path, out: str | Path) -> tuple[Path, RobotSt
 
     The policy's config, initial-weight recipe and summary are the start policy's;
     the learning time and runs are the robot's (the start policy's plus those on
-    board). The tile coder is rebuilt from the config and must be the one the
-    export embedded (its SHA-256), or the weights would index other tiles.
+    board). The tile coder is rebuilt from the config's tiles, seed and the
+    embedded actions, and must be the one the export embedded (its SHA-256), or
+    the weights would index other tiles.
     """
-    from metawalker.configtools import ConfigError
-    from metawalker.runs import RunConfig, make_coder
     from metawalker.runtime.cexport import coder_digest
 
     state = read_robot_state(path)
     start = state.policy
     try:
-        config = RunConfig.from_dict(start["config"])
-        coder = make_coder(config)
-    except (ConfigError, ValueError, KeyError, TypeError) as exc:
+        config = start["config"]
+        tiles = from_dict(TileCodingConfig, config.get("tiles", {}), "config.tiles")
+        actions = np.array(start["actions"], dtype=np.float64)
+        coder = TileCoder(tiles, actions, seed=int(config["seed"]))
+    except (ConfigError, ValueError, KeyError, TypeError, AttributeError) as exc:
         raise RobotStateError(f"{path}: the start policy's config is not usable ({exc})") from None
     if coder_digest(coder) != start.get("coder_sha256"):
         raise RobotStateError(

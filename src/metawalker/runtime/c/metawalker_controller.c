@@ -152,6 +152,27 @@ int mw_greedy_action(const double state[MW_N_STATE], double *q)
 }
 
 /* ------------------------------------------------------------------ the robot's logic */
+mw_readings mw_readings_from(const double *x, int n)
+{
+    mw_readings r;
+    r.foot_switch_l = x[0] != 0.0;
+    r.foot_switch_r = x[1] != 0.0;
+    r.body_rad = x[2];
+    r.hip_l_rad = x[3];
+    r.hip_r_rad = x[4];
+    r.knee_l_rad = x[5];
+    r.knee_r_rad = x[6];
+    r.body_rate_rps = x[7];
+    r.hip_rate_l_rps = x[8];
+    r.hip_rate_r_rps = x[9];
+    r.knee_rate_l_rps = x[10];
+    r.knee_rate_r_rps = x[11];
+    r.fallen = x[12] != 0.0;
+    r.has_hip_x = n > 13 && x[13] == x[13];
+    r.hip_x_m = r.has_hip_x ? x[13] : 0.0;
+    return r;
+}
+
 void mw_stance_swing_state(const mw_readings *r, int stance_right, double state[MW_N_STATE])
 {
     double st_hip, st_rate, sw_hip, sw_rate, sw_knee, sw_knee_rate;

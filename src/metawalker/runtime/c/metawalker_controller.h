@@ -158,6 +158,11 @@ double mw_random(mw_pcg64 *g);
 int mw_save_state(const mw_controller *c, int (*write)(void *ctx, const void *data, size_t n), void *ctx);
 #endif
 
+/* Readings from an array: foot switch L, R, body, hip L, hip R, knee L, knee R, body rate, hip
+ * rates L, R, knee rates L, R, fallen (non-zero: true), and with n = 14 the hip's position
+ * (NaN: unmeasured); n = 13 leaves it unmeasured. */
+mw_readings mw_readings_from(const double *x, int n);
+
 /* The learner's 6-D state: stance thigh angle, rate, swing thigh angle, rate, swing shank
  * angle, rate (absolute; rad, rad/s). stance_right: 1 when the right leg stands. */
 void mw_stance_swing_state(const mw_readings *r, int stance_right, double state[MW_N_STATE]);

@@ -65,23 +65,7 @@ static double *read_numbers(const char *path, int per_line, long *n_lines)
 
 static mw_readings to_readings(const double *x)
 {
-    mw_readings r;
-    r.foot_switch_l = x[0] != 0.0;
-    r.foot_switch_r = x[1] != 0.0;
-    r.body_rad = x[2];
-    r.hip_l_rad = x[3];
-    r.hip_r_rad = x[4];
-    r.knee_l_rad = x[5];
-    r.knee_r_rad = x[6];
-    r.body_rate_rps = x[7];
-    r.hip_rate_l_rps = x[8];
-    r.hip_rate_r_rps = x[9];
-    r.knee_rate_l_rps = x[10];
-    r.knee_rate_r_rps = x[11];
-    r.fallen = x[12] != 0.0;
-    r.has_hip_x = 0;
-    r.hip_x_m = 0.0;
-    return r;
+    return mw_readings_from(x, 13);
 }
 
 #if MW_LEARNING
@@ -100,10 +84,8 @@ static int learn(const char *path, const char *state_out)
     for (i = 0; i < n; ++i) {
         const double *row = &x[i * 15];
         int op = (int)row[0], steps = c.control_steps, ended = c.outcome, control;
-        mw_readings r = to_readings(row + 1);
+        mw_readings r = mw_readings_from(row + 1, 14);
         mw_command cmd;
-        r.has_hip_x = row[14] == row[14];
-        r.hip_x_m = r.has_hip_x ? row[14] : 0.0;
         if (op == 0 || op == 1) {
             cmd = mw_start(&c, &r, op);
             steps = c.control_steps;
