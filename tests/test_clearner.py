@@ -322,3 +322,11 @@ def test_onboard_runs_the_c_runtime_paced_and_brings_the_policy_home(tmp_path: P
     assert load_policy(out).metadata["learning_runs"] == r["episodes"] - (r["outcome"] == "time")
     assert main([*argv, "--no-realtime"]) == 0  # greedy
     assert "onboard on the sim link (greedy" in capsys.readouterr().out
+
+
+def test_negative_weights_compile_in_both_learning_precisions(tmp_path: Path) -> None:
+    policy = load_policy(fresh_policy(tmp_path / "p.npz", problem="walk", seed=45, tiles=SMALL))
+    signed = Policy(policy.weights - 0.5, policy.coder, policy.metadata, policy.init)
+    for weights in ("float32", "float64"):
+        program = build(signed, tmp_path / weights, weights=weights)
+        assert subprocess.run([str(program), "random", "1"], capture_output=True, check=True).stdout

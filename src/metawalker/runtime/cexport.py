@@ -114,11 +114,12 @@ def _weight_type(precision: str) -> tuple[type, type]:
         raise ValueError(f"weights must be one of {', '.join(WEIGHT_TYPES)}, got {precision!r}") from None
 
 
-def _hex(x: float) -> str:
-    """A C99 hexadecimal floating literal of ``x``, exactly."""
+def _hex(x: float, suffix: str = "") -> str:
+    """A C99 hexadecimal floating literal of ``x``, exactly (``suffix`` ``f``: a float literal)."""
     if not math.isfinite(x):
         raise ValueError(f"not a finite number: {x}")
-    return f"({float(x).hex()})" if x < 0 else float(x).hex()
+    text = float(x).hex() + suffix
+    return f"({text})" if x < 0 else text
 
 
 def _rows(values: list[str], per_line: int, indent: str = "    ") -> str:
@@ -316,7 +317,7 @@ def _data(policy: Policy, precision: str, learning: bool, seed: int | None) -> t
         patterns = np.asarray(policy.weights, dtype=np.float64).astype(value_type).view(bits_type)
     if learning:  # a mutable table of exact hexadecimal literals (float ones suffixed f)
         suffix = "f" if precision == "float32" else ""
-        weight_text = _rows([_hex(float(v)) + suffix for v in rounded], 6)
+        weight_text = _rows([_hex(float(v), suffix) for v in rounded], 6)
         table = "mw_weight_t mw_weights[MW_TABLE_SIZE]"
     else:
         digits = {"float16": "{:d}u", "float32": "0x{:08x}u", "float64": "UINT64_C(0x{:016x})"}[precision]
