@@ -330,3 +330,20 @@ def test_negative_weights_compile_in_both_learning_precisions(tmp_path: Path) ->
     for weights in ("float32", "float64"):
         program = build(signed, tmp_path / weights, weights=weights)
         assert subprocess.run([str(program), "random", "1"], capture_output=True, check=True).stdout
+
+
+def test_what_the_robot_learned_walks_in_simulate_as_on_the_robot_link(tmp_path: Path, capsys) -> None:
+    """Learn on the C controller over the link, import, then the greedy walk: simulate's and the link's."""
+    path = fresh_policy(tmp_path / "p.npz", problem="walk", seed=46, episode_timeout_s=2.0, tiles=SMALL)
+    home = tmp_path / "home.npz"
+    common = ["onboard", "--link", "sim", "--runtime", "c", "--no-realtime", "--json"]
+    assert (
+        main([*common, "--policy", str(path), "--seconds", "4", "--keep-learning", "--save", str(home)]) == 0
+    )
+    capsys.readouterr()
+    assert main([*common, "--policy", str(home), "--seconds", "10"]) == 0
+    link = json.loads(capsys.readouterr().out)
+    assert main(["simulate", "--controller", str(home), "--duration", "10", "--json"]) == 0
+    sim = json.loads(capsys.readouterr().out)
+    assert link["footsteps"] == sim["footsteps"] >= 1
+    assert link["distance_m"] == pytest.approx(sim["distance_m"], abs=1e-12)

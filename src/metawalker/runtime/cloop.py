@@ -65,7 +65,7 @@ class ControllerProcessError(RuntimeError):
 
 
 def build_robot_program(policy: Policy, out_dir: Path, *, learning: bool, seed: int | None = None) -> Path:
-    """Export ``policy`` into ``out_dir`` and compile ``metawalker_robot``; returns the program.
+    """Export ``policy`` into ``out_dir`` (float64 weights) and compile ``metawalker_robot``; returns it.
 
     ``RuntimeError`` names the problem when there is no C compiler or the build fails.
     """
@@ -74,7 +74,7 @@ def build_robot_program(policy: Policy, out_dir: Path, *, learning: bool, seed: 
     compiler = next((c for c in ("cc", "gcc", "clang") if shutil.which(c)), None)
     if compiler is None:
         raise RuntimeError("no C compiler (cc, gcc or clang) on this machine: install one to run --runtime c")
-    export_c(policy, out_dir, learning=learning, seed=seed)
+    export_c(policy, out_dir, weights="float64", learning=learning, seed=seed)  # the policy itself
     command = [*BUILD_ROBOT.replace("cc ", f"{compiler} ", 1).split(), "-o", "metawalker_robot"]
     done = subprocess.run(command, cwd=out_dir, capture_output=True, text=True, timeout=1800)
     if done.returncode != 0:
