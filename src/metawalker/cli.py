@@ -1575,7 +1575,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="the controller keeps learning on board (Watkins' Q(lambda); weights float64 by default)",
     )
     ex.add_argument(
-        "--seed", type=int, default=None, help="with --learning: exploration seed (default: the policy's)"
+        "--seed",
+        type=_seed("--seed"),
+        default=None,
+        help="with --learning: exploration seed (default: the policy's)",
     )
     ex.add_argument("--json", action="store_true", help="print one JSON object")
     ex.set_defaults(func=cmd_export)
