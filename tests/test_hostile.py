@@ -88,7 +88,8 @@ def test_a_second_sweep_is_refused_naming_the_holder_and_the_lock_dies_with_it(t
             run_sweep(tasks, out, LocalBackend(1), progress=False)
         assert not ResultsStore(out).finished()  # nothing done while refused
         r = subprocess.run(_sweep_cmd(_tiny(tmp_path, seeds=1), out), capture_output=True, text=True, env=ENV)
-        assert r.returncode == 1 and f"pid {holder.pid}" in r.stderr and r.stdout == ""
+        assert r.returncode == 2 and f"pid {holder.pid}" in r.stderr and r.stdout == ""
+        assert "METAWALKER_DEBUG" not in r.stderr  # an ordinary refusal, not an unexpected error
     finally:
         holder.kill()  # kill -9: the operating system releases the lock
         holder.wait()
@@ -103,7 +104,7 @@ def test_two_sweeps_at_once_do_every_run_once(tmp_path: Path) -> None:
     )
     _wait_for(lambda: (out / ".lock").is_file() and str(first.pid) in (out / ".lock").read_text())
     second = subprocess.run(_sweep_cmd(cfg, out, "--workers", "1"), capture_output=True, text=True, env=ENV)
-    assert second.returncode == 1 and "in use by pid" in second.stderr
+    assert second.returncode == 2 and "in use by pid" in second.stderr
     assert first.wait(timeout=300) == 0
     runs = sorted((out / "runs").iterdir())
     assert len(runs) == 3 and all((r / FILES).is_file() and (r / "config.json").is_file() for r in runs)
@@ -181,7 +182,8 @@ def test_a_sweep_into_a_folder_of_user_files_is_refused_and_touches_nothing(tmp_
     (out / "manifest.json").write_text("my manifest")
     before = sorted(p.relative_to(out) for p in out.rglob("*"))
     r = subprocess.run(_sweep_cmd(_tiny(tmp_path, seeds=1), out), capture_output=True, text=True, env=ENV)
-    assert r.returncode == 1 and "not made by metawalker" in r.stderr and "--force" in r.stderr
+    assert r.returncode == 2 and "not made by metawalker" in r.stderr and "--force" in r.stderr
+    assert "METAWALKER_DEBUG" not in r.stderr
     assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
     assert (out / "manifest.json").read_text() == "my manifest"
     with pytest.raises(NotOurFolderError):

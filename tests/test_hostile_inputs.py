@@ -217,7 +217,8 @@ def test_a_read_only_results_folder_gives_one_line(tmp_path: Path, monkeypatch, 
     out = tmp_path / "out"
     status = cli.main(["sweep", str(_tiny(tmp_path)), "--out", str(out), "--json"])
     err = capsys.readouterr().err
-    assert status == 1 and "cannot write in" in err and "Permission denied" in err
+    assert status == 2 and "cannot write in" in err and "Permission denied" in err
+    assert "METAWALKER_DEBUG" not in err
     assert err.count("\n") == 1
 
 
@@ -271,3 +272,41 @@ def test_values_accepted_before_get_a_named_range(argv: list[str], needle: str, 
 def test_duplicate_set_keys_of_a_sweep_are_refused(tmp_path: Path, capsys) -> None:
     status, err = _error(["sweep", str(_tiny(tmp_path)), "--set", "seeds=1", "--set", "seeds=2"], capsys)
     assert status == 2 and "--set seeds is given twice" in err
+
+
+def test_pd_faster_than_the_physics_says_so_without_internal_flags(capsys) -> None:
+    status, err = _error(["analyze", "gait", "--controller", "pd:1e12"], capsys)
+    assert status == 2 and "faster than the physics" in err and "2000 Hz" in err
+    assert "slower" not in err and "in_loop" not in err
+
+
+def test_the_ramp_limit_is_printed_as_the_limit() -> None:
+    with pytest.raises(ValueError, match=r"within \+-17\.1887 degrees \(0\.3 rad\), got 20"):
+        parse_terrain("ramp:20")
+    assert parse_terrain("ramp:17.1887").slope_rad <= 0.3
+
+
+def test_the_weights_checksum_message_blames_numpy_only_when_it_differs(tmp_path: Path) -> None:
+    from metawalker.io.policyfile import PolicyFileError, load_policy
+    from recorded_walks import fresh_policy
+    from test_hostile_files import _rewrite
+
+    good = fresh_policy(tmp_path / "p.npz", seed=1)
+    bad = _rewrite(good, tmp_path / "bad.npz", lambda m: m.update(weights_sha256="0" * 64))
+    with pytest.raises(PolicyFileError) as info:
+        load_policy(bad)
+    assert "corrupt or was edited" in str(info.value) and "may draw" not in str(info.value)
+    other = _rewrite(
+        good, tmp_path / "other.npz", lambda m: m.update(weights_sha256="0" * 64, numpy="1.26.4")
+    )
+    with pytest.raises(PolicyFileError, match=r"NumPy \(\S+\) may draw the initial table differently"):
+        load_policy(other)
+
+
+def test_a_transfer_error_of_one_of_two_policies_names_its_file(tmp_path: Path, capsys) -> None:
+    from recorded_walks import fresh_policy
+
+    fine = fresh_policy(tmp_path / "fine.npz", seed=1)
+    coarse = fresh_policy(tmp_path / "coarse.npz", seed=1, physics_dt_s=0.001)
+    status, err = _error(["transfer", str(fine), str(coarse), "--set", "delay_ms=0.5"], capsys)
+    assert status == 2 and str(coarse) in err and str(fine) not in err

@@ -379,6 +379,12 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     values = settings | _spec_values(args, ANALYZE_SETTINGS)
     rate = getattr(controller, "rate_hz", None) if getattr(controller, "inner_pd", None) else None
     physics_dt = values.get("physics_dt_s", TaskSpec.physics_dt_s)
+    if isinstance(controller, PDController) and rate is not None and round(1 / (rate * physics_dt)) < 1:
+        raise UsageError(
+            f"metawalker analyze gait: {args.controller} is faster than the physics "
+            f"({1 / physics_dt:g} Hz at a {physics_dt * 1e3:g} ms step): give pd:HZ with HZ up to "
+            f"{1 / physics_dt:g}, or pd for Meta's own rate"
+        )
     if isinstance(controller, PDController) and rate is not None and round(1 / (rate * physics_dt)) > 1:
         # An in-loop PD slower than the physics: the same law on the same clock, sampled per control step.
         if "control_hz" in values and abs(values["control_hz"] - rate) > 1e-9 * rate:
@@ -620,10 +626,13 @@ def cmd_transfer(args: argparse.Namespace) -> int:
             long_walk_s=args.long_walk,
             **({"conditions": conditions} if conditions else {}),
         )
-        for _, _, spec in controllers:
-            physics_steps(mix.delay_ms, spec.physics_dt_s)
     except (ConfigError, ValueError) as exc:
         raise UsageError(f"metawalker transfer: {exc}") from None
+    for name, _, spec in controllers:
+        try:
+            physics_steps(mix.delay_ms, spec.physics_dt_s)
+        except ValueError as exc:
+            raise UsageError(f"metawalker transfer: {name}: {exc}") from None
     bar = tqdm(
         total=len(controllers) * len(settings.conditions),
         unit="condition",
@@ -1495,6 +1504,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:
         if debug:
             raise
+        from metawalker.io.store import FolderBusyError, NotOurFolderError
+
+        if isinstance(exc, FolderBusyError | NotOurFolderError | PermissionError):  # a refusal, not a bug
+            print(f"error: {str(exc).splitlines()[0]}", file=sys.stderr)
+            return 2
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"error: {msg} (set METAWALKER_DEBUG=1 for a traceback)", file=sys.stderr)
         return 1

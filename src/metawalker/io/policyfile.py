@@ -362,10 +362,16 @@ def load_policy(path: str | Path) -> Policy:
     except ValueError as exc:
         raise PolicyFileError(f"{path}: {exc} (corrupt or hostile file); {hint}") from None
     if weights_digest(weights) != meta.get("weights_sha256"):
+        why = (
+            "the file is corrupt or was edited (written and read with NumPy "
+            f"{np.__version__}, which draws the same initial table)"
+            if meta.get("numpy") == np.__version__
+            else f"this NumPy ({np.__version__}) may draw the initial table differently from the one "
+            f"that wrote the file ({meta.get('numpy')}): load it with that NumPy"
+        )
         raise PolicyFileError(
             f"{path}: the weights rebuilt from the initial-weight recipe and the changed weights differ "
-            f"from the saved ones (SHA-256); this NumPy ({np.__version__}) may draw the initial table "
-            f"differently from the one that wrote the file ({meta.get('numpy')}): load it with that NumPy"
+            f"from the saved ones (SHA-256); {why}"
         )
     return Policy(weights=weights, coder=coder, metadata=meta, init=init)
 

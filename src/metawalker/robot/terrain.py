@@ -120,7 +120,7 @@ class RampTerrain:
             )
         if not (-0.3 <= self.slope_rad <= 0.3):
             raise ValueError(
-                f"ramp slope must be within +-{math.degrees(0.3):.1f} degrees, "
+                f"ramp slope must be within +-{math.degrees(0.3):.4f} degrees (0.3 rad), "
                 f"got {math.degrees(self.slope_rad):g}"
             )
 
