@@ -498,3 +498,45 @@ def test_onboard_ctrl_c_saves_what_was_learned(
     assert cli.main(_onboard(fresh_policy_file, "--seconds", "20", "--save", str(saved), "--json")) == 130
     assert "interrupted" in capsys.readouterr().err
     assert load_policy(saved).metadata["learning_time_s"] == pytest.approx(2.0, abs=0.04)
+
+
+# --------------------------------------------------------------------------- issue 27, item 6
+def test_every_run_records_its_platform_outside_its_id(tmp_path: Path) -> None:
+    import mujoco
+    import numba
+    import numpy as np
+
+    tasks, _ = plan([_tiny(tmp_path, seeds=1, minutes=0.05)], "default")
+    out = tmp_path / "out"
+    run_sweep(tasks, out, LocalBackend(1), progress=False)
+    want = {"mujoco": mujoco.__version__, "numpy": np.__version__, "numba": numba.__version__}
+    run = tasks[0].run_id
+    for name in ("task.json", "summary.json"):
+        recorded = json.loads((out / "runs" / run / name).read_text())["platform"]
+        assert recorded == want | {"cpu": recorded["cpu"]} and recorded["cpu"]
+    assert "platform" not in json.dumps(tasks[0].to_dict())  # nor in what the run id hashes
+
+
+def test_runs_of_another_physics_version_are_not_adopted_unless_asked(tmp_path: Path) -> None:
+    from metawalker.io.store import OtherPhysicsError, sha256_file
+
+    cfg = _tiny(tmp_path, seeds=1, minutes=0.05)
+    tasks, _ = plan([cfg], "default")
+    out = tmp_path / "out"
+    run_sweep(tasks, out, LocalBackend(1), progress=False)
+    folder = out / "runs" / tasks[0].run_id
+    task = json.loads((folder / "task.json").read_text())
+    task["platform"]["mujoco"] = "4.2.0"
+    (folder / "task.json").write_text(json.dumps(task))
+    record = json.loads((folder / FILES).read_text())
+    record["task.json"] = {
+        "size": (folder / "task.json").stat().st_size,
+        "sha256": sha256_file(folder / "task.json"),
+    }
+    (folder / FILES).write_text(json.dumps(record))
+    with pytest.raises(OtherPhysicsError, match=r"1 with MuJoCo 4\.2\.0, and this is MuJoCo"):
+        run_sweep(tasks, out, LocalBackend(1), progress=False)
+    r = subprocess.run(_sweep_cmd(cfg, out), capture_output=True, text=True, env=ENV)
+    assert r.returncode == 2 and "--allow-other-physics" in r.stderr
+    outcome = run_sweep(tasks, out, LocalBackend(1), progress=False, other_physics=True)
+    assert outcome.skipped == [tasks[0].run_id]

@@ -407,3 +407,30 @@ def test_a_fast_foot_is_not_a_blow_up_but_a_runaway_is() -> None:
     walker.reset()
     walker.data.qvel[ankle] = 5e3  # far beyond anything the model does: numbers failing
     assert walker.step(0.0).status == SimStatus.BLEW_UP
+
+
+def test_the_model_docs_bounds_are_what_the_pd_walk_measures(pd_log_60s, capsys) -> None:
+    """docs/model.md's figures for the 60 s PD walk hold, and are measurements, not loose bounds."""
+    import json
+    import re
+    from pathlib import Path
+
+    from metawalker.cli import main
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "model.md").read_text()
+    body_doc = float(re.search(r"angle stays within (\S+) rad of the mean leg angle", text).group(1))
+    knee_doc = float(re.search(r"knee passes straight by more than (\S+) rad", text).group(1))
+    speed_doc = float(re.search(r"\((\S+) m/s over the first 10 s", text).group(1))
+    log = pd_log_60s
+    q, m = log.qpos, log.walker.model
+
+    def col(joint: str) -> np.ndarray:
+        return q[:, m.joint(joint).qposadr[0]]
+
+    body = np.abs(col("root_pitch") - 0.5 * (2 * col("root_pitch") + col("hip_L") + col("hip_R"))).max()
+    knee = -np.minimum(col("knee_L"), col("knee_R")).min()
+    assert body <= body_doc < 1.2 * body
+    assert knee <= knee_doc < 1.2 * knee
+    assert main(["simulate", "--controller", "pd", "--duration", "10", "--json"]) == 0
+    speed = json.loads(capsys.readouterr().out)["hip_speed_mps"]
+    assert speed == pytest.approx(speed_doc, abs=5e-4)

@@ -837,7 +837,14 @@ def _run_experiments(args: argparse.Namespace, paths: list[Path], mode: str, out
     overrides = _overrides(args)
     try:
         outcome, report = run_experiments(
-            paths, mode, out, backend, progress=not args.json, overrides=overrides, force=args.force
+            paths,
+            mode,
+            out,
+            backend,
+            progress=not args.json,
+            overrides=overrides,
+            force=args.force,
+            other_physics=args.allow_other_physics,
         )
     except ConfigError as exc:
         raise UsageError(f"metawalker {args.command}: {exc}") from None
@@ -952,6 +959,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         _backend(args),
         progress=not args.json,
         force=args.force,
+        other_physics=args.allow_other_physics,
     )
     rows = json.loads((out / "compare.json").read_text())
     result = {"report": str(report), "rows": rows, "failed": outcome.failed, "wall_s": outcome.wall_s}
@@ -1281,6 +1289,11 @@ def build_parser() -> argparse.ArgumentParser:
             )
         parser.add_argument(
             "--force", action="store_true", help="adopt a non-empty --out folder not made by metawalker"
+        )
+        parser.add_argument(
+            "--allow-other-physics",
+            action="store_true",
+            help="adopt finished runs of another MuJoCo version in --out (refused by default)",
         )
         parser.add_argument("--json", action="store_true", help="print the outcome as JSON, no progress bar")
 

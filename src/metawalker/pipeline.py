@@ -46,26 +46,36 @@ def run_experiments(
     progress: bool = True,
     overrides: dict[str, Any] | None = None,
     force: bool = False,
+    other_physics: bool = False,
 ) -> tuple[SweepOutcome, Path]:
     """Plan, sweep, and write the report; returns the sweep outcome and the report path.
 
     Rerunning the same command on the same folder resumes: finished runs are
     skipped, failed ones retried. The folder is locked for the whole job, and
-    must be new, empty or metawalker's own (``force`` adopts another).
+    must be new, empty or metawalker's own (``force`` adopts another); its finished
+    runs must be of this MuJoCo (``other_physics`` adopts others).
     """
     tasks, manifest = plan(paths, mode, overrides)
-    claim_folder(out, "results", force)
+    claim_folder(out, "results", force, other_physics)
     with folder_lock(out):
-        return _experiments_locked(tasks, manifest, out, backend, progress, mode)
+        return _experiments_locked(tasks, manifest, out, backend, progress, mode, other_physics)
 
 
 def _experiments_locked(
-    tasks: list[Any], manifest: dict[str, Any], out: Path, backend: Backend, progress: bool, mode: str
+    tasks: list[Any],
+    manifest: dict[str, Any],
+    out: Path,
+    backend: Backend,
+    progress: bool,
+    mode: str,
+    other_physics: bool = False,
 ) -> tuple[SweepOutcome, Path]:
     write_manifest(out, manifest)
     outcome: SweepOutcome | None = None
     try:
-        outcome = run_sweep(tasks, out, backend, progress=progress, desc=f"{mode} sweep")
+        outcome = run_sweep(
+            tasks, out, backend, progress=progress, desc=f"{mode} sweep", other_physics=other_physics
+        )
     finally:
         record: dict[str, Any] | None = None
         if outcome is not None:
@@ -218,11 +228,14 @@ def run_compare(
     backend: Backend,
     progress: bool = True,
     force: bool = False,
+    other_physics: bool = False,
 ) -> tuple[SweepOutcome, Path]:
     """Run the comparison into ``out`` (resumable like every sweep) and write its report."""
     tasks = compare_tasks(problems, seeds, minutes, algos)
-    claim_folder(out, "results", force)
+    claim_folder(out, "results", force, other_physics)
     with folder_lock(out):
         write_manifest(out, compare_manifest(problems, seeds, minutes, algos))
-        outcome = run_sweep(tasks, out, backend, progress=progress, desc="compare")
+        outcome = run_sweep(
+            tasks, out, backend, progress=progress, desc="compare", other_physics=other_physics
+        )
         return outcome, write_compare_report(out, [t.run_id for t in tasks])

@@ -40,6 +40,7 @@ from metawalker.learning.tilecoding import TileCoder, TileCodingConfig
 from metawalker.robot.logic import GaitLogic
 from metawalker.robot.mjcf import SimOptions
 from metawalker.robot.terrain import TileTerrain, parse_terrain
+from metawalker.sim.machine import run_platform
 from metawalker.sim.walker import Walker
 from metawalker.task.episode import Episode, EpisodeSummary, run_episode
 from metawalker.task.perturbations import CONDITIONS, PerturbedEpisodes, condition
@@ -475,6 +476,7 @@ def summarize(
         "interrupted": interrupted,
         "from": origin,
         "metawalker": __version__,
+        "platform": run_platform(),
     }
 
 

@@ -51,6 +51,7 @@ def run_sweep(
     progress: bool = True,
     desc: str = "runs",
     force: bool = False,
+    other_physics: bool = False,
 ) -> SweepOutcome:
     """Run every task not yet finished in ``out``; longest first.
 
@@ -62,7 +63,7 @@ def run_sweep(
     counts simulated minutes (so its estimate of the time left weighs long runs
     properly) and shows runs done, failed and left.
     """
-    claim_folder(out, "results", force)
+    claim_folder(out, "results", force, other_physics)
     with folder_lock(out):
         return _sweep_locked(tasks, out, backend, progress, desc)
 

@@ -35,6 +35,7 @@ from metawalker.io.files import write_json_atomic
 from metawalker.io.policyfile import load_policy
 from metawalker.robot.terrain import TileTerrain
 from metawalker.runs import RunConfig, learn, make_episode
+from metawalker.sim.machine import run_platform
 from metawalker.task.episode import Controller, run_episode
 
 
@@ -165,4 +166,7 @@ def execute_task(task: Task, folder: Path) -> None:
     elif task.kind != "learn":
         raise ValueError(f"unknown task kind {task.kind!r}")
     wall = time.perf_counter() - t0
-    write_json_atomic(folder / "task.json", task.to_dict() | {"wall_time_s": wall, "metawalker": __version__})
+    write_json_atomic(
+        folder / "task.json",
+        task.to_dict() | {"wall_time_s": wall, "metawalker": __version__, "platform": run_platform()},
+    )

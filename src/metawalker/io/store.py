@@ -148,7 +148,37 @@ def check_ours(path: Path, name: str) -> None:
         )
 
 
-def claim_folder(root: str | Path, kind: str, force: bool = False) -> Path:
+class OtherPhysicsError(NotOurFolderError):
+    """A results folder holds finished runs made with another physics-engine version."""
+
+
+def check_physics(root: Path, allow: bool = False) -> None:
+    """Refuse (:class:`OtherPhysicsError`) a results folder whose finished runs were made with
+    another MuJoCo than this one (their ``task.json`` ``platform.mujoco``), unless ``allow``:
+    their figures and this one's would mix two physics engines. Runs written before the
+    version was recorded say nothing and are accepted."""
+    import mujoco
+
+    if allow or not (root / "runs").is_dir():
+        return
+    other: dict[str, int] = {}
+    for task in (root / "runs").glob("*/task.json"):
+        try:
+            version = read_json(task).get("platform", {}).get("mujoco")
+        except (ValueError, AttributeError):
+            continue  # the integrity check names it
+        if isinstance(version, str) and version != mujoco.__version__:
+            other[version] = other.get(version, 0) + 1
+    if other:
+        made = ", ".join(f"{n} with MuJoCo {v}" for v, n in sorted(other.items()))
+        raise OtherPhysicsError(
+            f"{root} holds finished runs made {made}, and this is MuJoCo {mujoco.__version__}: adopting "
+            "them would mix two physics engines in one report; use another folder, install the "
+            "locked versions (./run), or --allow-other-physics to adopt them anyway"
+        )
+
+
+def claim_folder(root: str | Path, kind: str, force: bool = False, other_physics: bool = False) -> Path:
     """Make ``root`` metawalker's, or check that it is.
 
     A missing or empty folder is created and marked; a folder with the marker
@@ -156,8 +186,10 @@ def claim_folder(root: str | Path, kind: str, force: bool = False) -> Path:
     :class:`NotOurFolderError` unless ``force`` (then it is adopted: marked,
     and nothing in it deleted or replaced: a folder holding a file of the
     user's where a sweep writes its own, :data:`WRITTEN_BY_SWEEPS`, is refused).
+    Finished runs of another MuJoCo are refused unless ``other_physics`` (:func:`check_physics`).
     """
     root = Path(root)
+    check_physics(root, other_physics)
     marker = root / MARKER
     if marker.is_file():
         try:
