@@ -213,8 +213,19 @@ def test_bench_sim_reports_a_consistent_ratio(capsys: pytest.CaptureFixture[str]
     r = json.loads(capsys.readouterr().out)
     assert r["simulated_seconds"] == 1 and r["pd_rate_hz"] == 2000.0
     assert r["raw_real_time_factor"] == pytest.approx(r["raw_mj_step_per_s"] * r["physics_dt_s"])
-    assert r["ratio"] == pytest.approx(r["pd_walk_real_time_factor"] / r["raw_real_time_factor"])
     assert 0 < r["ratio"] < 2
+
+
+def test_bench_sim_interleaves_the_walk_and_raw_physics_in_pairs(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bench", "sim", "--seconds", "2", "--pairs", "5", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["pairs"] == 5 and len(r["ratios"]) == 5 and len(r["pd_walk_real_time_factors"]) == 5
+    assert r["ratio"] == pytest.approx(float(np.median(r["ratios"])))
+    assert r["ratio_min"] <= r["ratio"] <= r["ratio_max"]
+    for walk, raw, ratio in zip(
+        r["pd_walk_real_time_factors"], r["raw_real_time_factors"], r["ratios"], strict=True
+    ):
+        assert ratio == pytest.approx(walk / raw)
 
 
 def test_simulate_takes_every_kind_of_controller(capsys: pytest.CaptureFixture[str]) -> None:

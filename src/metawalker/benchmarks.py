@@ -138,28 +138,91 @@ def pd_walk_rate(walker: Walker, seconds: float = 20.0, repeats: int = 3) -> flo
     return best
 
 
-def bench_sim(control_hz: float = DEFAULT_CONTROL_HZ, seconds: float = 20.0) -> dict[str, Any]:
-    """Raw ``mj_step`` throughput against a PD walk's real-time factor, one core."""
+def _pair_summary(ratios: list[float], target: float, cpu: int | None) -> dict[str, Any]:
+    """The median and spread of interleaved pairs' ratios, the target, and where they were measured."""
+    return {
+        "ratio": float(np.median(ratios)),
+        "ratio_min": float(min(ratios)),
+        "ratio_max": float(max(ratios)),
+        "target_ratio": target,
+        "pinned_cpu": cpu,
+        "machine": machine_info(),
+    }
+
+
+def bench_sim(
+    control_hz: float = DEFAULT_CONTROL_HZ, seconds: float = 20.0, pairs: int = 21
+) -> dict[str, Any]:
+    """A PD walk's real-time factor against raw ``mj_step`` on its own states, one core.
+
+    The walk (Meta's PD at its own rate in the physics loop, the episode loop at
+    ``control_hz``) is first run once recording the physics state before every
+    control step. Then the same walk (deterministic: the very same states) runs
+    again, split into ``pairs`` blocks of control steps, and bare ``mj_step``
+    replays each block's recorded states beside it, before or after it in
+    turn: the two are interleaved in short alternating blocks, so a shared,
+    noisy machine slows both alike. The ratio of each pair is reported, with
+    the median and the spread.
+    """
+    if pairs < 1:
+        raise ValueError(f"pairs must be >= 1, got {pairs}")
     with one_core() as cpu:
+        recorder = Walker(control_hz=control_hz)
+        pd_walk_rate(recorder, 1.0, 1)  # compile and warm caches
+        dt = recorder.physics.physics_dt_s
+        spec = EpisodeSpec(
+            control_hz=control_hz, physics_dt_s=dt, max_footsteps=10**9, episode_timeout_s=seconds
+        )
+        states, torques = record_steps(recorder)
+        run_episode(Episode(recorder, spec), PDController())
+        n = len(states)
+        if n < pairs:
+            raise ValueError(f"{seconds:g} s of walk are {n} control steps, fewer than {pairs} pairs")
+        bounds = [round(k * n / pairs) for k in range(pairs + 1)]
+        replayer = Walker(control_hz=control_hz)
         walker = Walker(control_hz=control_hz)
-        pd_walk_rate(walker, 1.0, 1)  # compile and warm caches
-        raw_steps = raw_physics_rate(walker, seconds)
-        pd_rtf = pd_walk_rate(walker, seconds)
-    dt = walker.physics.physics_dt_s
-    raw_rtf = raw_steps * dt
+        walk_rtfs: list[float] = []
+        raw_rtfs: list[float] = [0.0] * pairs
+
+        def raw_block(k: int) -> None:
+            block = slice(bounds[k], bounds[k + 1])
+            raw_rtfs[k] = replay_rate(replayer, states[block], torques[block], repeats=1) * dt
+
+        clock = {"steps": -1, "block": 0, "t0": 0.0}
+
+        def on_step(episode: Episode) -> None:
+            clock["steps"] += 1
+            k = clock["block"]
+            if clock["steps"] == 0:  # after the reset: block 0 begins
+                clock["t0"] = time.perf_counter()
+                return
+            if k < pairs and clock["steps"] == bounds[k + 1]:
+                wall = time.perf_counter() - clock["t0"]
+                walk_rtfs.append((bounds[k + 1] - bounds[k]) / control_hz / wall)
+                if k % 2 == 0:
+                    raw_block(k)  # after its walk block
+                if k + 1 < pairs and (k + 1) % 2 == 1:
+                    raw_block(k + 1)  # before its walk block
+                clock["block"] = k + 1
+                clock["t0"] = time.perf_counter()
+
+        run_episode(Episode(walker, spec), PDController(), on_step=on_step)
+    ratios = [w / r for w, r in zip(walk_rtfs, raw_rtfs, strict=True)]
+    raw_rtf = float(np.median(raw_rtfs))
     return {
         "benchmark": "sim",
         "control_hz": control_hz,
         "pd_rate_hz": PDController().rate_hz,
         "physics_dt_s": dt,
         "simulated_seconds": seconds,
-        "raw_mj_step_per_s": raw_steps,
+        "pairs": len(ratios),
+        "ratios": ratios,
+        "raw_mj_step_per_s": raw_rtf / dt,
         "raw_real_time_factor": raw_rtf,
-        "pd_walk_real_time_factor": pd_rtf,
-        "ratio": pd_rtf / raw_rtf,
-        "target_ratio": 0.9,
-        "pinned_cpu": cpu,
-        "machine": machine_info(),
+        "raw_real_time_factors": raw_rtfs,
+        "pd_walk_real_time_factor": float(np.median(walk_rtfs)),
+        "pd_walk_real_time_factors": walk_rtfs,
+        **_pair_summary(ratios, 0.9, cpu),
     }
 
 
@@ -171,7 +234,8 @@ def describe_sim(r: dict[str, Any]) -> str:
             f"({r['raw_real_time_factor']:.1f}x real time at {r['physics_dt_s'] * 1e3:g} ms)",
             f"PD walk              {r['pd_walk_real_time_factor']:.1f}x real time (PD at "
             f"{r['pd_rate_hz']:g} Hz in the physics loop, episode loop at {r['control_hz']:g} Hz)",
-            f"ratio                {r['ratio']:.1%} of raw physics (target >= 90%)",
+            f"ratio                {r['ratio']:.1%} of raw physics, median of {r['pairs']} interleaved pairs "
+            f"(spread {r['ratio_min']:.1%}-{r['ratio_max']:.1%}; target >= {r['target_ratio']:.0%})",
             f"machine              {r['machine']['cpu']}, one core",
         ]
     )
@@ -269,12 +333,7 @@ def bench_learn(
         "raw_mj_step_per_s": raw_median,
         "raw_real_time_factor": float(np.median(raw_rtfs)),
         "raw_real_time_factors": raw_rtfs,
-        "ratio": float(np.median(ratios)),
-        "ratio_min": float(min(ratios)),
-        "ratio_max": float(max(ratios)),
-        "target_ratio": 0.95,
-        "pinned_cpu": cpu,
-        "machine": machine_info(),
+        **_pair_summary(ratios, 0.95, cpu),
     }
 
 

@@ -1184,7 +1184,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         _emit(result, args.json, benchmarks.describe_learn)
     else:
         seconds = args.seconds if args.seconds is not None else 20.0
-        result = benchmarks.bench_sim(seconds=seconds, **_hz(args))
+        result = benchmarks.bench_sim(seconds=seconds, pairs=args.pairs, **_hz(args))
         _emit(result, args.json, benchmarks.describe_sim)
     if args.out:
         Path(args.out).write_text(json.dumps(result, indent=2, default=_json_default) + "\n")
@@ -1487,7 +1487,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--pairs",
         type=_int_at_least("--pairs", 1, 1000),
         default=21,
-        help="learn: interleaved blocks of the learning loop and of raw mj_step (default 21)",
+        help="interleaved blocks of the PD walk (sim) or the learning loop (learn) and of raw mj_step "
+        "on the same states (default 21)",
     )
     b.add_argument("--out", default=None, help="also write the JSON result to this file")
     b.add_argument("--json", action="store_true", help="print one JSON object")
