@@ -88,7 +88,8 @@ def test_a_second_sweep_is_refused_naming_the_holder_and_the_lock_dies_with_it(t
             run_sweep(tasks, out, LocalBackend(1), progress=False)
         assert not ResultsStore(out).finished()  # nothing done while refused
         r = subprocess.run(_sweep_cmd(_tiny(tmp_path, seeds=1), out), capture_output=True, text=True, env=ENV)
-        assert r.returncode == 1 and f"pid {holder.pid}" in r.stderr and r.stdout == ""
+        assert r.returncode == 2 and f"pid {holder.pid}" in r.stderr and r.stdout == ""
+        assert "METAWALKER_DEBUG" not in r.stderr  # an ordinary refusal, not an unexpected error
     finally:
         holder.kill()  # kill -9: the operating system releases the lock
         holder.wait()
@@ -103,7 +104,7 @@ def test_two_sweeps_at_once_do_every_run_once(tmp_path: Path) -> None:
     )
     _wait_for(lambda: (out / ".lock").is_file() and str(first.pid) in (out / ".lock").read_text())
     second = subprocess.run(_sweep_cmd(cfg, out, "--workers", "1"), capture_output=True, text=True, env=ENV)
-    assert second.returncode == 1 and "in use by pid" in second.stderr
+    assert second.returncode == 2 and "in use by pid" in second.stderr
     assert first.wait(timeout=300) == 0
     runs = sorted((out / "runs").iterdir())
     assert len(runs) == 3 and all((r / FILES).is_file() and (r / "config.json").is_file() for r in runs)
@@ -181,7 +182,8 @@ def test_a_sweep_into_a_folder_of_user_files_is_refused_and_touches_nothing(tmp_
     (out / "manifest.json").write_text("my manifest")
     before = sorted(p.relative_to(out) for p in out.rglob("*"))
     r = subprocess.run(_sweep_cmd(_tiny(tmp_path, seeds=1), out), capture_output=True, text=True, env=ENV)
-    assert r.returncode == 1 and "not made by metawalker" in r.stderr and "--force" in r.stderr
+    assert r.returncode == 2 and "not made by metawalker" in r.stderr and "--force" in r.stderr
+    assert "METAWALKER_DEBUG" not in r.stderr
     assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
     assert (out / "manifest.json").read_text() == "my manifest"
     with pytest.raises(NotOurFolderError):
@@ -496,3 +498,45 @@ def test_onboard_ctrl_c_saves_what_was_learned(
     assert cli.main(_onboard(fresh_policy_file, "--seconds", "20", "--save", str(saved), "--json")) == 130
     assert "interrupted" in capsys.readouterr().err
     assert load_policy(saved).metadata["learning_time_s"] == pytest.approx(2.0, abs=0.04)
+
+
+# --------------------------------------------------------------------------- issue 27, item 6
+def test_every_run_records_its_platform_outside_its_id(tmp_path: Path) -> None:
+    import mujoco
+    import numba
+    import numpy as np
+
+    tasks, _ = plan([_tiny(tmp_path, seeds=1, minutes=0.05)], "default")
+    out = tmp_path / "out"
+    run_sweep(tasks, out, LocalBackend(1), progress=False)
+    want = {"mujoco": mujoco.__version__, "numpy": np.__version__, "numba": numba.__version__}
+    run = tasks[0].run_id
+    for name in ("task.json", "summary.json"):
+        recorded = json.loads((out / "runs" / run / name).read_text())["platform"]
+        assert recorded == want | {"cpu": recorded["cpu"]} and recorded["cpu"]
+    assert "platform" not in json.dumps(tasks[0].to_dict())  # nor in what the run id hashes
+
+
+def test_runs_of_another_physics_version_are_not_adopted_unless_asked(tmp_path: Path) -> None:
+    from metawalker.io.store import OtherPhysicsError, sha256_file
+
+    cfg = _tiny(tmp_path, seeds=1, minutes=0.05)
+    tasks, _ = plan([cfg], "default")
+    out = tmp_path / "out"
+    run_sweep(tasks, out, LocalBackend(1), progress=False)
+    folder = out / "runs" / tasks[0].run_id
+    task = json.loads((folder / "task.json").read_text())
+    task["platform"]["mujoco"] = "4.2.0"
+    (folder / "task.json").write_text(json.dumps(task))
+    record = json.loads((folder / FILES).read_text())
+    record["task.json"] = {
+        "size": (folder / "task.json").stat().st_size,
+        "sha256": sha256_file(folder / "task.json"),
+    }
+    (folder / FILES).write_text(json.dumps(record))
+    with pytest.raises(OtherPhysicsError, match=r"1 with MuJoCo 4\.2\.0, and this is MuJoCo"):
+        run_sweep(tasks, out, LocalBackend(1), progress=False)
+    r = subprocess.run(_sweep_cmd(cfg, out), capture_output=True, text=True, env=ENV)
+    assert r.returncode == 2 and "--allow-other-physics" in r.stderr
+    outcome = run_sweep(tasks, out, LocalBackend(1), progress=False, other_physics=True)
+    assert outcome.skipped == [tasks[0].run_id]

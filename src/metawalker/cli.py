@@ -388,6 +388,12 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     values = settings | _spec_values(args, ANALYZE_SETTINGS)
     rate = getattr(controller, "rate_hz", None) if getattr(controller, "inner_pd", None) else None
     physics_dt = values.get("physics_dt_s", TaskSpec.physics_dt_s)
+    if isinstance(controller, PDController) and rate is not None and round(1 / (rate * physics_dt)) < 1:
+        raise UsageError(
+            f"metawalker analyze gait: {args.controller} is faster than the physics "
+            f"({1 / physics_dt:g} Hz at a {physics_dt * 1e3:g} ms step): give pd:HZ with HZ up to "
+            f"{1 / physics_dt:g}, or pd for Meta's own rate"
+        )
     walked = controller
     slower = isinstance(controller, PDController) and rate is not None and round(1 / (rate * physics_dt)) > 1
     if slower and rate * TaskSpec.physics_dt_s >= 1 - 1e-9:
@@ -707,10 +713,13 @@ def cmd_transfer(args: argparse.Namespace) -> int:
             long_walk_s=args.long_walk,
             **({"conditions": conditions} if conditions else {}),
         )
-        for _, _, spec in controllers:
-            physics_steps(mix.delay_ms, spec.physics_dt_s)
     except (ConfigError, ValueError) as exc:
         raise UsageError(f"metawalker transfer: {exc}") from None
+    for name, _, spec in controllers:
+        try:
+            physics_steps(mix.delay_ms, spec.physics_dt_s)
+        except ValueError as exc:
+            raise UsageError(f"metawalker transfer: {name}: {exc}") from None
     bar = tqdm(
         total=len(controllers) * len(settings.conditions),
         unit="condition",
@@ -917,7 +926,14 @@ def _run_experiments(args: argparse.Namespace, paths: list[Path], mode: str, out
     overrides = _overrides(args)
     try:
         outcome, report = run_experiments(
-            paths, mode, out, backend, progress=not args.json, overrides=overrides, force=args.force
+            paths,
+            mode,
+            out,
+            backend,
+            progress=not args.json,
+            overrides=overrides,
+            force=args.force,
+            other_physics=args.allow_other_physics,
         )
     except ConfigError as exc:
         raise UsageError(f"metawalker {args.command}: {exc}") from None
@@ -1032,6 +1048,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         _backend(args),
         progress=not args.json,
         force=args.force,
+        other_physics=args.allow_other_physics,
     )
     rows = json.loads((out / "compare.json").read_text())
     result = {"report": str(report), "rows": rows, "failed": outcome.failed, "wall_s": outcome.wall_s}
@@ -1355,7 +1372,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         _emit(result, args.json, benchmarks.describe_learn)
     else:
         seconds = args.seconds if args.seconds is not None else 20.0
-        result = benchmarks.bench_sim(seconds=seconds, **_hz(args))
+        result = benchmarks.bench_sim(seconds=seconds, pairs=args.pairs, **_hz(args))
         _emit(result, args.json, benchmarks.describe_sim)
     if args.out:
         Path(args.out).write_text(json.dumps(result, indent=2, default=_json_default) + "\n")
@@ -1468,6 +1485,11 @@ def build_parser() -> argparse.ArgumentParser:
             )
         parser.add_argument(
             "--force", action="store_true", help="adopt a non-empty --out folder not made by metawalker"
+        )
+        parser.add_argument(
+            "--allow-other-physics",
+            action="store_true",
+            help="adopt finished runs of another MuJoCo version in --out (refused by default)",
         )
         parser.add_argument("--json", action="store_true", help="print the outcome as JSON, no progress bar")
 
@@ -1699,7 +1721,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--pairs",
         type=_int_at_least("--pairs", 1, 1000),
         default=21,
-        help="learn: interleaved blocks of the learning loop and of raw mj_step (default 21)",
+        help="interleaved blocks of the PD walk (sim) or the learning loop (learn) and of raw mj_step "
+        "on the same states (default 21)",
     )
     b.add_argument("--out", default=None, help="also write the JSON result to this file")
     b.add_argument("--json", action="store_true", help="print one JSON object")
@@ -1729,6 +1752,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:
         if debug:
             raise
+        from metawalker.io.store import FolderBusyError, NotOurFolderError
+
+        if isinstance(exc, FolderBusyError | NotOurFolderError | PermissionError):  # a refusal, not a bug
+            print(f"error: {str(exc).splitlines()[0]}", file=sys.stderr)
+            return 2
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"error: {msg} (set METAWALKER_DEBUG=1 for a traceback)", file=sys.stderr)
         return 1
