@@ -179,7 +179,7 @@ def _run(seed: int, speeds: list[tuple[float, float]]):
         }
         for t, v in speeds
     ]
-    return SimpleNamespace(seed=seed, curve=rows, kind="learn", problem="speed")
+    return SimpleNamespace(seed=seed, curve=rows, kind="learn", problem="speed", max_footsteps=16)
 
 
 def test_gait_over_time_sets_a_change_against_the_baseline_paired_over_seeds(capsys) -> None:
