@@ -1327,7 +1327,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=_kick_count,
         default=0,
         help="also fit the multipliers to a walk given this many random kicks at mid-swing, a "
-        "second, independent method (0 or 12 to 1000; default: 0, none; 34 take 40 s at 0.1 ms physics)",
+        "second, independent method (0 or 12 to 1000; default: 0, none; 34 is the documented analysis)",
     )
     g.add_argument("--json", action="store_true", help="print one JSON object")
     g.set_defaults(func=cmd_analyze)

@@ -11,7 +11,7 @@ stance thigh angle, the swing knee and both ankle joint angles, the hip height, 
 hip velocity and the rates of those angles and of the swing thigh, mirrored so that
 "stance" is the standing leg.
 
-A kick, a control step after a mid-swing section, adds a random generalised velocity
+A kick, at the end of the control step in which a mid-swing section falls, adds a random generalised velocity
 that keeps the stance foot where it is and respects the bisecting hip and the stance
 knee's latch (the null space of their Jacobians): it moves the state off the cycle
 without pressing a foot into the stiff floor. The steps after each kick decay back to
