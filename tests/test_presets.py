@@ -177,3 +177,14 @@ def test_the_on_board_runtime_runs_the_residual_tick_by_tick_as_the_simulator(tm
         _replay(ctl, *walk[:4])
     assert ctl.weights.tobytes() == agent.weights.tobytes()
     assert ctl.weights.tobytes() != policy.weights.tobytes()
+
+
+def test_the_c_export_refuses_a_residual_policy_naming_the_runtime_that_runs_it(tmp_path: Path) -> None:
+    from metawalker.runtime.cexport import export_c
+
+    policy = load_policy(Path(__file__).parents[1] / "docs" / "policies" / "residual_robust_tiles1p5cm.npz")
+    assert policy.greedy_controller().inner_pd[0] == PDGains(40.0, 2.0, 0.7)
+    for learning in (False, True):
+        with pytest.raises(ValueError, match="residual on Meta's PD.*metawalker onboard"):
+            export_c(policy, tmp_path / "c", learning=learning)
+    assert not (tmp_path / "c").exists()  # refused before a file is written
