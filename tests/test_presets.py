@@ -185,6 +185,6 @@ def test_the_c_export_refuses_a_residual_policy_naming_the_runtime_that_runs_it(
     policy = load_policy(Path(__file__).parents[1] / "docs" / "policies" / "residual_robust_tiles1p5cm.npz")
     assert policy.greedy_controller().inner_pd[0] == PDGains(40.0, 2.0, 0.7)
     for learning in (False, True):
-        with pytest.raises(ValueError, match="residual on Meta's PD.*metawalker onboard"):
+        with pytest.raises(ValueError, match=r"residual on Meta's PD.*metawalker onboard"):
             export_c(policy, tmp_path / "c", learning=learning)
     assert not (tmp_path / "c").exists()  # refused before a file is written
