@@ -37,6 +37,15 @@ class PDGains:
     kd_nms_per_rad: float = 3.0
     reference_rad: float = 0.6
 
+    def torque(self, lead_rad: float, lead_rate_rps: float, limit_nm: float, offset_nm: float = 0.0) -> float:
+        """The law's swing-leg torque (N m) for the swing thigh's lead over the stance thigh (rad)
+        and its rate (rad/s), plus a residual ``offset_nm``, clipped to +-``limit_nm``: the
+        arithmetic of the physics loop's in-loop PD (``sim.kernel._pd_law``), in the same order."""
+        tau = self.kp_nm_per_rad * (self.reference_rad - lead_rad) - self.kd_nms_per_rad * lead_rate_rps
+        if offset_nm != 0.0:
+            tau += offset_nm
+        return limit_nm if tau > limit_nm else (-limit_nm if tau < -limit_nm else tau)
+
 
 RESIDUAL_DEFAULTS: dict[str, float] = {
     "residual_pd_nm": 0.0,

@@ -69,12 +69,9 @@ class PDController(FixedController):
 
         When the controller runs in the physics loop the Walker ignores it.
         """
-        g = self.gains
         lead = obs[STANCE_THIGH] - obs[SWING_THIGH]  # swing thigh's lead over the stance thigh (rad)
         lead_rate = obs[STANCE_THIGH_RATE] - obs[SWING_THIGH_RATE]
-        tau = g.kp_nm_per_rad * (g.reference_rad - lead) - g.kd_nms_per_rad * lead_rate
-        limit = self.torque_limit_nm
-        return limit if tau > limit else (-limit if tau < -limit else tau)
+        return self.gains.torque(lead, lead_rate, self.torque_limit_nm)
 
 
 class ZeroController(FixedController):

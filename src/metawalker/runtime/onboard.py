@@ -391,12 +391,7 @@ class OnboardController:
             r, stance = self._prev, int(self._ks[KS_STANCE])
             hips, rates = (r.hip_l_rad, r.hip_r_rad), (r.hip_rate_l_rps, r.hip_rate_r_rps)
             lead, lead_rate = hips[stance] - hips[1 - stance], rates[stance] - rates[1 - stance]
-            tau = gains.kp_nm_per_rad * (gains.reference_rad - lead) - gains.kd_nms_per_rad * lead_rate
-            offset = float(swing)
-            if offset != 0.0:
-                tau += offset
-            limit = self.torque_limit_nm
-            tau = limit if tau > limit else (-limit if tau < -limit else tau)
+            tau = gains.torque(lead, lead_rate, self.torque_limit_nm, float(swing))
             self._torque = -tau if stance == 1 else tau
             return
         tau = float(-swing if self._ks[KS_STANCE] != 0 else swing)

@@ -525,11 +525,6 @@ class Walker:
         self._ks[K.KS_PD_COUNTDOWN] = 0.0
 
     @property
-    def pd_residual(self) -> bool:
-        """Whether the torque given to :meth:`step` is an offset on Meta's PD (see :meth:`set_pd`)."""
-        return self._residual
-
-    @property
     def pd_rate_hz(self) -> float | None:
         """Rate of the in-loop PD controller (Hz), or ``None`` when it is off."""
         every = self._cfg[K.CFG_PD_EVERY]
