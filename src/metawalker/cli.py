@@ -682,10 +682,20 @@ def cmd_transfer(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from metawalker.configtools import ConfigError, from_dict, to_dict
+    from metawalker.control.gains import PDGains
     from metawalker.control.pd import PDController
-    from metawalker.experiments.transfer import TransferSettings, evaluate, policy_spec
-    from metawalker.io.policyfile import PolicyFileError, load_policy
+    from metawalker.experiments.transfer import (
+        LINK_CONDITIONS,
+        TransferSettings,
+        check_link_conditions,
+        evaluate,
+        evaluate_on_link,
+        pd_policy,
+        policy_spec,
+    )
+    from metawalker.io.policyfile import Policy, PolicyFileError, load_policy
     from metawalker.report.stats import wilson_interval
+    from metawalker.robot.sensing import Sensing
     from metawalker.task.perturbations import MIX, Perturbations, physics_steps
     from metawalker.task.spec import TaskSpec
 
@@ -697,13 +707,22 @@ def cmd_transfer(args: argparse.Namespace) -> int:
             policy = load_policy(name)
         except PolicyFileError as exc:
             raise UsageError(f"metawalker transfer: {exc}") from None
-        controllers.append((name, policy.greedy_controller(), policy_spec(policy)))
+        controllers.append((name, policy, policy_spec(policy)))
+    sensing = _sensing(args, "metawalker transfer")
     if args.pd:
-        controllers.append(("pd", PDController(), TaskSpec()))
+        # On the robot link Meta's PD runs in the on-board runtime (a residual with a zero table).
+        pd = PDController() if sensing.exact else pd_policy(PDGains())
+        controllers.append(("pd", pd, TaskSpec()))
     overrides = _perturbation_overrides(args.set, "transfer")
     conditions = (
         tuple(_names(args.conditions, "--conditions", "transfer")) if args.conditions is not None else None
     )
+    if not sensing.exact:
+        if args.long_walk:
+            raise UsageError(
+                "metawalker transfer: --long-walk runs in the simulator's loop, not with sensing options"
+            )
+        conditions = conditions or LINK_CONDITIONS
     try:
         mix = from_dict(Perturbations, to_dict(MIX) | overrides, "perturbations")
         settings = TransferSettings(
@@ -720,6 +739,11 @@ def cmd_transfer(args: argparse.Namespace) -> int:
             physics_steps(mix.delay_ms, spec.physics_dt_s)
         except ValueError as exc:
             raise UsageError(f"metawalker transfer: {name}: {exc}") from None
+    if not sensing.exact:
+        try:
+            check_link_conditions(settings)
+        except ValueError as exc:
+            raise UsageError(f"metawalker transfer: {exc}") from None
     bar = tqdm(
         total=len(controllers) * len(settings.conditions),
         unit="condition",
@@ -728,8 +752,19 @@ def cmd_transfer(args: argparse.Namespace) -> int:
     )
     results = []
     for source, controller, spec in controllers:
-        bar.set_postfix_str(controller.name, refresh=False)
-        result = evaluate(controller, spec, settings, progress=lambda _name: bar.update(1))
+        if isinstance(controller, Policy) and sensing.exact:
+            controller = controller.greedy_controller()
+        if isinstance(controller, Policy):  # as the robot runs it: the on-board runtime on the link
+            name = "Meta's PD" if source == "pd" else controller.greedy_controller().name
+            bar.set_postfix_str(name, refresh=False)
+            try:
+                result = evaluate_on_link(controller, spec, settings, sensing, name)
+            except ValueError as exc:
+                raise UsageError(f"metawalker transfer: {exc}") from None
+            bar.update(len(settings.conditions))
+        else:
+            bar.set_postfix_str(controller.name, refresh=False)
+            result = evaluate(controller, spec, settings, progress=lambda _name: bar.update(1))
         for row in result["conditions"]:
             ci = wilson_interval(row["successes"], row["episodes"])
             row["success_ci"] = [ci.low, ci.high]
@@ -742,6 +777,11 @@ def cmd_transfer(args: argparse.Namespace) -> int:
         for c in r["controllers"]:
             lines.append(
                 f"{c['controller']} ({c['source']}), {r['episodes']} episodes per condition, seed {r['seed']}"
+                + (
+                    f"; on the robot link, sensing {Sensing(**c['sensing']).describe()}"
+                    if "sensing" in c
+                    else ""
+                )
             )
             lines.append(
                 f"  {'condition':<16} {'success':>8} {'rate':>5}  {'95 % interval':<13}  {'speed':>5}  "
@@ -1204,8 +1244,44 @@ def _check_save_path(name: str, path: Path, force: bool) -> None:
         raise UsageError(f"{name}: --save {path}: cannot write in {path.parent}")
 
 
+def _add_sensing(p: argparse.ArgumentParser) -> None:
+    """The robot's sensing options (``metawalker.robot.sensing.Sensing``)."""
+    p.add_argument(
+        "--encoder-cpr",
+        type=_int_at_least("--encoder-cpr", 0, 2**24),
+        default=0,
+        metavar="N",
+        help="joint angles as encoder counts, N per revolution, and rates as their differences per tick "
+        "(default 0: exact angles and rates)",
+    )
+    p.add_argument(
+        "--rate-filter-hz",
+        type=_non_negative_float("--rate-filter-hz", 1e5, "Hz"),
+        default=0.0,
+        metavar="HZ",
+        help="with --encoder-cpr: a first-order low-pass filter on the differenced counts (default 0: none)",
+    )
+    p.add_argument(
+        "--body-from",
+        choices=["inclinometer", "ankle"],
+        default="inclinometer",
+        help="the body's absolute angle from an inclinometer (default, exact) or from the stance ankle's "
+        "encoder, the foot taken as flat",
+    )
+
+
+def _sensing(args: argparse.Namespace, name: str) -> Any:
+    from metawalker.robot.sensing import Sensing
+
+    try:
+        return Sensing(args.encoder_cpr, args.rate_filter_hz, args.body_from)
+    except ValueError as exc:
+        raise UsageError(f"{name}: {exc}") from None
+
+
 def cmd_onboard(args: argparse.Namespace) -> int:
     from metawalker.io.policyfile import PolicyFileError, load_policy
+    from metawalker.robot.sensing import Sensing
     from metawalker.runs import RunConfig, make_episode
     from metawalker.runtime import OnboardController, run_loop
     from metawalker.sim.link import SimLink
@@ -1231,8 +1307,11 @@ def cmd_onboard(args: argparse.Namespace) -> int:
         raise UsageError(
             f"{name}: --delay-ms must be a whole number of {tick_ms:g} ms ticks, got {args.delay_ms:g}"
         )
+    sensing = _sensing(args, name)
     episode = make_episode(RunConfig.from_dict(policy.config), "flat")
-    link = SimLink(episode.walker, delay_steps=delay_steps, noise_sigma=args.noise, seed=args.noise_seed)
+    link = SimLink(
+        episode.walker, delay_steps=delay_steps, noise_sigma=args.noise, seed=args.noise_seed, sensing=sensing
+    )
     live_tty = sys.stdout.isatty() and not args.json
     live = sys.stdout if not args.json else sys.stderr
 
@@ -1277,6 +1356,7 @@ def cmd_onboard(args: argparse.Namespace) -> int:
         "tick_ms": tick_ms,
         "delay_steps": delay_steps,
         "noise": args.noise,
+        "sensing": sensing.to_dict(),
         **report.to_dict(),
     }
     if saved is not None:
@@ -1285,7 +1365,8 @@ def cmd_onboard(args: argparse.Namespace) -> int:
     def human(r: dict[str, Any]) -> str:
         lines = [
             f"onboard on the {r['link']} link ({'learning' if r['keep_learning'] else 'greedy'}, "
-            f"tick {r['tick_ms']:g} ms, delay {r['delay_steps']} ticks, noise {r['noise']:g}): "
+            f"tick {r['tick_ms']:g} ms, delay {r['delay_steps']} ticks, noise {r['noise']:g}, "
+            f"sensing {Sensing(**r['sensing']).describe()}): "
             f"{r['time_s']:.1f} s in {r['wall_s']:.1f} s wall",
             f"  footsteps          {r['footsteps']}",
             f"  distance           {r['distance_m']:.3f} m",
@@ -1438,8 +1519,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=list(PRESETS),
         default=None,
         help="a named bundle of settings beyond the paper's learner, expanded before the options "
-        "given here (which win): "
-        + "; ".join(f"{p.name}: {p.reason}" for p in PRESETS.values()),
+        "given here (which win): " + "; ".join(f"{p.name}: {p.reason}" for p in PRESETS.values()),
     )
     _spec_options(lp, LEARN_SETTINGS, "the --from policy's, else ")
     lp.add_argument(
@@ -1649,6 +1729,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="Gaussian noise on every encoder angle (rad) and rate (rad/s)",
     )
     ob.add_argument("--noise-seed", type=_seed("--noise-seed"), default=0, help="seed of the sensor noise")
+    _add_sensing(ob)
     ob.add_argument(
         "--runtime",
         choices=["python", "c"],
@@ -1701,6 +1782,7 @@ def build_parser() -> argparse.ArgumentParser:
         "limit, as the download candidates do (60); default 0: none",
     )
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_sensing(tr)
     tr.add_argument("--json", action="store_true", help="print one JSON object")
     tr.set_defaults(func=cmd_transfer)
 

@@ -33,9 +33,16 @@ import numpy as np
 
 from metawalker import __version__
 from metawalker.configtools import FieldError, to_dict
+from metawalker.control.gains import PDGains
 from metawalker.experiments.config import Experiment
 from metawalker.io.files import read_json, write_json_atomic
 from metawalker.io.policyfile import Policy, load_policy
+from metawalker.robot.ends import EndRules
+from metawalker.robot.sensing import Sensing
+from metawalker.runs import RunConfig, make_coder
+from metawalker.runtime.link import run_loop
+from metawalker.runtime.onboard import OnboardController
+from metawalker.sim.link import SimLink
 from metawalker.task.episode import Controller
 from metawalker.task.perturbations import CONDITIONS, MIX, Perturbations, PerturbedEpisodes, condition
 from metawalker.task.spec import MAX_EPISODE_S, MAX_FOOTSTEPS, Outcome, TaskSpec, require_range
@@ -120,24 +127,20 @@ def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
-def evaluate_condition(
-    controller: Controller, spec: TaskSpec, name: str, settings: TransferSettings
+def _tally(
+    name: str, p: Perturbations, max_footsteps: int, walks: list[tuple[int, float, float | None, str]]
 ) -> dict[str, Any]:
-    """Run ``controller`` under condition ``name``: successes, speed and CoT of the successes, ends."""
-    p = condition(name, settings.perturbations)
-    robots = PerturbedEpisodes(spec, p)
-    n = 1 if p.nominal else settings.episodes
+    """A condition's row from its walks, each (footsteps, speed m/s, CoT or ``None``, what ended it)."""
     successes, speeds, cots = 0, [], []
     ended: dict[str, int] = {}
-    for k in range(n):
-        draw_rng, noise_rng = episode_generators(settings.seed, name, k)
-        s = robots.run(controller, robots.draw(draw_rng), noise_rng)
-        ended[s.ended_by] = ended.get(s.ended_by, 0) + 1
-        if s.footsteps >= spec.max_footsteps:
+    for footsteps, speed, cot, ended_by in walks:
+        ended[ended_by] = ended.get(ended_by, 0) + 1
+        if footsteps >= max_footsteps:
             successes += 1
-            speeds.append(s.hip_speed_mps)
-            if s.cost_of_transport is not None:
-                cots.append(s.cost_of_transport)
+            speeds.append(speed)
+            if cot is not None:
+                cots.append(cot)
+    n = len(walks)
     return {
         "condition": name,
         "perturbation": p.describe(),
@@ -148,6 +151,20 @@ def evaluate_condition(
         "cost_of_transport": _mean(cots),
         "ended_by": dict(sorted(ended.items())),
     }
+
+
+def evaluate_condition(
+    controller: Controller, spec: TaskSpec, name: str, settings: TransferSettings
+) -> dict[str, Any]:
+    """Run ``controller`` under condition ``name``: successes, speed and CoT of the successes, ends."""
+    p = condition(name, settings.perturbations)
+    robots = PerturbedEpisodes(spec, p)
+    walks = []
+    for k in range(1 if p.nominal else settings.episodes):
+        draw_rng, noise_rng = episode_generators(settings.seed, name, k)
+        s = robots.run(controller, robots.draw(draw_rng), noise_rng)
+        walks.append((s.footsteps, s.hip_speed_mps, s.cost_of_transport, s.ended_by))
+    return _tally(name, p, spec.max_footsteps, walks)
 
 
 def long_walk(controller: Controller, spec: TaskSpec, seconds: float) -> dict[str, Any]:
@@ -200,6 +217,95 @@ def evaluate(
     if settings.long_walk_s > 0.0:
         result["long_walk"] = long_walk(controller, spec, settings.long_walk_s)
     return result
+
+
+LINK_UNMODELLED = {
+    "motor_lag_ms": (0.0, 0.0),
+    "torque_ripple": 0.0,
+    "angle_noise_rad": 0.0,
+    "rate_noise_rps": 0.0,
+    "encoder_bits": 0,
+}
+"""What the robot link does not model (its sensing replaces the quantisation), at the values that are off."""
+
+
+LINK_CONDITIONS = ("nominal", "delay", "masses", "inertias", "ankle_stiffness", "friction", "tiles")
+"""The conditions :func:`evaluate_on_link` runs (at the mix's default magnitudes)."""
+
+
+def pd_policy(gains: PDGains, *, control_hz: float = 25.0, physics_dt_s: float | None = None) -> Policy:
+    """Meta's PD with ``gains`` as a policy the on-board runtime runs tick by tick.
+
+    It is a residual on that PD with every weight 0: its greedy offset is the first, 0 N m, so
+    every tick's torque is the PD's law on the readings (the runtime's residual is the
+    simulator's in-loop PD bit for bit: ``tests/test_presets.py``). It learns nothing.
+    """
+    settings: dict[str, Any] = {
+        "preset": "residual",
+        "control_hz": control_hz,
+        "residual_pd_kp": gains.kp_nm_per_rad,
+        "residual_pd_kd": gains.kd_nms_per_rad,
+        "residual_pd_reference_rad": gains.reference_rad,
+    }
+    if physics_dt_s is not None:
+        settings["physics_dt_s"] = physics_dt_s
+    config = RunConfig.from_dict(settings)
+    meta = {"config": config.to_dict(), "learning_time_s": 0.0, "learning_runs": 0}
+    return Policy(np.zeros(config.tiles.table_size), make_coder(config), meta)
+
+
+def check_link_conditions(settings: TransferSettings) -> None:
+    """``ValueError`` naming the first condition of ``settings`` that the robot link does not model."""
+    for cond in settings.conditions:
+        p = condition(cond, settings.perturbations)
+        off = [k for k, v in LINK_UNMODELLED.items() if getattr(p, k) != v]
+        if off:
+            raise ValueError(
+                f"condition {cond!r} perturbs {', '.join(off)}, which the robot link does not model; "
+                f"with sensing options evaluate {', '.join(LINK_CONDITIONS)}"
+            )
+
+
+def evaluate_on_link(
+    policy: Policy, spec: TaskSpec, settings: TransferSettings, sensing: Sensing, name: str | None = None
+) -> dict[str, Any]:
+    """Evaluate ``policy`` as the robot runs it: the on-board runtime on the simulated robot's link,
+    tick by tick, seeing its joints through ``sensing``; the result as :func:`evaluate`'s.
+
+    Each condition's robots and floors are drawn as :func:`evaluate` draws them (the same
+    seeds); the link models the delay, and the masses, inertias, ankle springs, friction and
+    tiles through the drawn robot, not the motor's lag, the torque ripple or Gaussian noise
+    (``ValueError`` naming the condition). With exact sensing the walks are the simulator's.
+    """
+    check_link_conditions(settings)
+    rows = []
+    for cond in settings.conditions:
+        p = condition(cond, settings.perturbations)
+        robots = PerturbedEpisodes(spec, p)
+        walks = []
+        for k in range(1 if p.nominal else settings.episodes):
+            draw_rng, _ = episode_generators(settings.seed, cond, k)
+            draw = robots.draw(draw_rng)
+            walker = robots.episode(draw).walker
+            walker.set_actuation(None)
+            link = SimLink(walker, delay_steps=draw.delay_steps, sensing=sensing)
+            controller = OnboardController(policy, episode_limits=True)
+            controller.rules = EndRules.of(
+                spec.max_footsteps, spec.episode_timeout_s, controller.control_dt_s
+            )
+            mass = draw.params.total_mass_kg
+            r = run_loop(link, controller, spec.episode_timeout_s, restart_after_end=False, mass_kg=mass)
+            walks.append((r.footsteps, r.speed_mps, r.cost_of_transport, r.outcome))
+        rows.append(_tally(cond, p, spec.max_footsteps, walks))
+    return {
+        "controller": name or policy.greedy_controller().name,
+        "control_hz": spec.control_hz,
+        "max_footsteps": spec.max_footsteps,
+        "settings": settings.to_dict(),
+        "sensing": sensing.to_dict(),
+        "runtime": "on-board runtime on the robot link",
+        "conditions": rows,
+    }
 
 
 def file_sha256(path: Path) -> str:
@@ -265,12 +371,17 @@ def candidate_settings(experiment: dict[str, Any]) -> tuple[int, TransferSetting
 __all__ = [
     "CANDIDATE_CONDITIONS",
     "DEFAULT_EPISODES",
+    "LINK_CONDITIONS",
+    "LINK_UNMODELLED",
     "TransferSettings",
     "cached_candidate",
     "candidate_settings",
+    "check_link_conditions",
     "evaluate",
     "evaluate_candidate",
     "evaluate_condition",
+    "evaluate_on_link",
     "long_walk",
+    "pd_policy",
     "policy_spec",
 ]

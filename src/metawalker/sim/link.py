@@ -18,9 +18,12 @@ Walker's own logic state stays idle at its reset (its ``footsteps``,
 Options a real robot has and the simulator does not: a control delay of whole
 physics steps (the command written at tick ``k`` reaches the actuators at tick
 ``k + delay_steps``; until then the previous command is held, after a restart
-zero torque with both knees latched), and Gaussian sensor noise (seeded) on the
-encoder angles (rad) and rates (rad/s). Foot switches, fall detectors and the
-hip's position are given exactly. With neither, the runtime driven through this
+zero torque with both knees latched), the robot's own sensing
+(:class:`~metawalker.robot.sensing.Sensing`: encoder counts, rates from
+differenced counts through a filter, the body's angle from the stance ankle
+instead of an inclinometer) and Gaussian sensor noise (seeded) on the angles
+(rad) and rates (rad/s) it reads, added after the sensing. Foot switches, fall
+detectors and the hip's position are given exactly. With neither, the runtime driven through this
 link walks exactly as the simulator's greedy run (``tests/test_simlink.py``).
 
 Blow-ups are the rulebook's (:mod:`metawalker.robot.ends`), checked as the
@@ -40,6 +43,7 @@ import numpy as np
 
 from metawalker.robot.ends import clock_jumped, ran_away
 from metawalker.robot.logic import Command, Readings
+from metawalker.robot.sensing import JointTruth, Sensing, Sensor
 from metawalker.sim.walker import PAPER_INITIAL, InitialCondition, Walker
 
 _NOISY = (
@@ -70,6 +74,7 @@ class SimLink:
     :param noise_sigma: standard deviation of the Gaussian noise added to every
         angle (rad) and every rate (rad/s) that :meth:`read` returns (>= 0).
     :param seed: seed of the noise stream.
+    :param sensing: how the robot senses its joints (default: exactly, with an inclinometer).
     """
 
     def __init__(
@@ -80,6 +85,7 @@ class SimLink:
         delay_steps: int = 0,
         noise_sigma: float = 0.0,
         seed: int = 0,
+        sensing: Sensing | None = None,
     ) -> None:
         if not (isinstance(delay_steps, int) and delay_steps >= 0):
             raise ValueError(f"the delay must be a whole number of physics steps >= 0, got {delay_steps!r}")
@@ -91,6 +97,12 @@ class SimLink:
         self.noise_sigma = float(noise_sigma)
         self.seed = seed
         self._rng = np.random.default_rng(seed)
+        self.sensing = sensing if sensing is not None else Sensing()
+        self._sensor = (
+            None if self.sensing.exact else Sensor(self.sensing, float(walker.physics.physics_dt_s))
+        )
+        self._ankle_q = tuple(walker.qpos_address(f"ankle_{s}") for s in "LR")
+        self._ankle_v = tuple(walker.dof_address(f"ankle_{s}") for s in "LR")
         self._pending: deque[tuple[float, bool, bool]] = deque()
         self._applied: tuple[float, bool, bool] = _HOLD
         self._latch = (walker.model.equality("latch_L").id, walker.model.equality("latch_R").id)
@@ -133,6 +145,9 @@ class SimLink:
         self._applied = _HOLD
         self.ticks = 0
         self.fault = None
+        if self._sensor is not None:
+            r = self.walker.readings()
+            return self._noisy(self._sensor.reset(r, self._ankles(), 0 if self.initial.stance == "L" else 1))
         return self.read()
 
     def write(self, command: Command) -> None:
@@ -168,9 +183,21 @@ class SimLink:
             self.fault = "blew up"
 
     def read(self) -> Readings:
-        """What the hardware reads now (:meth:`Walker.readings`), with the sensor noise if any."""
+        """What the hardware reads now (:meth:`Walker.readings`), sensed as :attr:`sensing` says, with
+        the sensor noise if any. With counts every call is one tick of the rate filters: call it once per
+        tick, as the loop does."""
         self._check_open()
         r = self.walker.readings()
+        if self._sensor is not None:
+            r = self._sensor.read(r, self._ankles())
+        return self._noisy(r)
+
+    def _ankles(self) -> JointTruth:
+        q, v = self._qpos, self._qvel
+        (ql, qr), (vl, vr) = self._ankle_q, self._ankle_v
+        return JointTruth(float(q[ql]), float(q[qr]), float(v[vl]), float(v[vr]))
+
+    def _noisy(self, r: Readings) -> Readings:
         if self.noise_sigma == 0.0:
             return r
         noise = self._rng.normal(0.0, self.noise_sigma, len(_NOISY))
