@@ -93,6 +93,7 @@ class Preset:
 
 _RESIDUAL = {"residual_pd_nm": 2.0, "learner": {"n_actions": 21, "init_low": 0.0, "init_high": 0.0}}
 _ROBUST_PD = {"residual_pd_kp": 40.0, "residual_pd_kd": 2.0, "residual_pd_reference_rad": 0.7}
+_CHEAP_PD = {"residual_pd_kp": 15.0}
 
 PRESETS: dict[str, Preset] = {
     p.name: p
@@ -112,6 +113,11 @@ PRESETS: dict[str, Preset] = {
             "residual_robust",
             "the residual on the gain grid's most tile-robust PD (Kp 40, Kd 2, reference 0.7 rad)",
             _RESIDUAL | _ROBUST_PD,
+        ),
+        Preset(
+            "residual_cheap",
+            "the residual on the gain grid's cheapest PD (Kp 15, Kd 3, reference 0.6 rad), for the CoT problem",
+            _RESIDUAL | _CHEAP_PD,
         ),
     )
 }

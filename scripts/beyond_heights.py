@@ -1,0 +1,194 @@
+"""Success against tile height: learned walkers and Meta's PDs on the same floors at every height.
+
+A robustness experiment tests its walkers at the height they learned on. This
+study takes the finished learned runs of one experiment in a results folder
+and walks each of them, greedily, on the first ``--floors`` evaluation floors
+(``--eval-seed``) of every height in ``--heights``, beside Meta's PD with its
+default gains and the gains given with ``--pd``, on the very same floors::
+
+    python scripts/beyond_heights.py DIR --experiment NAME [--heights 1 1.5 2 3] [--floors 200]
+        [--pd 40,2,0.7 --pd 15,3,0.6] [--workers 2] [--out FILE.jsonl] [--plot FILE.png]
+
+Per height: the walkers' mean success with a 95 % bootstrap interval over seeds
+and floors, each PD's success rate (Wilson), and walkers minus PD paired on the
+floors (:func:`metawalker.report.stats.two_way_bootstrap_interval`). Outcomes
+are kept in ``DIR/heights-floors<N>-seed<S>/`` (a learned walker's with its
+policy file's SHA-256, tested again when that changes), so a second call walks
+only what is new. ``--out`` writes one JSON object per height; ``--plot`` draws
+success against height, one line per controller, with the intervals.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import astuple
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from metawalker.control.pd import PDController, PDGains
+from metawalker.experiments.config import MAX_EVAL_FLOORS
+from metawalker.experiments.floors import floor_outcomes
+from metawalker.experiments.tasks import evaluate_on_floors
+from metawalker.experiments.transfer import file_sha256
+from metawalker.io.files import read_json, write_json_atomic
+from metawalker.io.policyfile import load_policy
+from metawalker.report.analysis import load_runs, manifest_experiments
+from metawalker.report.stats import two_way_bootstrap_interval, wilson_interval
+from metawalker.runs import RunConfig
+
+META_PD = PDGains()
+
+
+def _pd_key(g: PDGains) -> str:
+    return f"pd_{g.kp_nm_per_rad:g}_{g.kd_nms_per_rad:g}_{g.reference_rad:g}"
+
+
+def _walk(
+    job: tuple[str, Path | None, PDGains | None, float, int, int, Path],
+) -> tuple[str, float, list[float]]:
+    """One controller on ``floors`` floors at ``height_cm``, kept in ``path`` (the worker's job)."""
+    key, policy_file, gains, height_cm, floors, seed, path = job
+    digest = file_sha256(policy_file) if policy_file is not None else None
+    if path.is_file():
+        kept = read_json(path)
+        if kept.get("policy_sha256") == digest and kept.get("floors") == floors:
+            return key, height_cm, floor_outcomes(kept, int(kept["max_footsteps"])).tolist()
+    if policy_file is not None:
+        policy = load_policy(policy_file)
+        controller, config = policy.greedy_controller(), RunConfig.from_dict(policy.config)
+    else:
+        controller, config = PDController(gains), RunConfig()
+    ev = evaluate_on_floors(controller, config, height_cm / 100.0, floors, seed)
+    ev |= {"controller": key, "policy_sha256": digest, "max_footsteps": config.max_footsteps}
+    if gains is not None:
+        ev["gains"] = list(astuple(gains))
+    write_json_atomic(path, ev)
+    return key, height_cm, floor_outcomes(ev, config.max_footsteps).tolist()
+
+
+def _triple(ci: Any) -> list[float]:
+    return [ci.estimate, ci.low, ci.high]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("results", type=Path, help="a results folder (with manifest.json)")
+    parser.add_argument("--experiment", required=True, help="the robustness experiment whose walkers to walk")
+    parser.add_argument("--heights", nargs="+", type=float, default=[1.0, 1.5, 2.0, 3.0], metavar="CM")
+    parser.add_argument("--floors", type=int, default=200, help="evaluation floors per height (default 200)")
+    parser.add_argument("--eval-seed", type=int, default=1000, help="seed of the floors (default 1000)")
+    parser.add_argument(
+        "--pd", action="append", default=[], metavar="KP,KD,REF", help="Meta's PD with these gains too"
+    )
+    parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    parser.add_argument("--out", type=Path, help="write one JSON object per height here")
+    parser.add_argument("--plot", type=Path, help="draw success against height here (.png)")
+    args = parser.parse_args()
+    try:
+        variants = [PDGains(*(float(x) for x in text.split(","))) for text in args.pd]
+    except (TypeError, ValueError):
+        parser.error(f"--pd takes KP,KD,REF (three numbers), got {args.pd}")
+    if not 1 <= args.floors <= MAX_EVAL_FLOORS:
+        parser.error(f"--floors must be in [1, {MAX_EVAL_FLOORS}], got {args.floors}")
+    if any(not 0 < h <= 5 for h in args.heights):
+        parser.error(f"--heights must be in (0, 5] cm, got {args.heights}")
+    try:
+        (experiment,) = manifest_experiments(args.results, "robustness", [args.experiment])
+    except ValueError as exc:
+        parser.error(str(exc))
+    walkers = {
+        int(r.config["seed"]): r
+        for r in load_runs(args.results, experiment["run_ids"])
+        if r.kind == "learn_eval"
+    }
+    if not walkers:
+        parser.error(f"{args.experiment}: no finished learned runs in {args.results}")
+    keep = args.results / f"heights-floors{args.floors}-seed{args.eval_seed}"
+    pds = [META_PD, *variants]
+    jobs = []
+    for h in args.heights:
+        for seed, run in sorted(walkers.items()):
+            policy = args.results / "runs" / run.run_id / "policy.npz"
+            jobs.append(
+                (
+                    f"seed{seed}",
+                    policy,
+                    None,
+                    h,
+                    args.floors,
+                    args.eval_seed,
+                    keep / f"{run.run_id}-{h:g}cm.json",
+                )
+            )
+        for g in pds:
+            jobs.append(
+                (_pd_key(g), None, g, h, args.floors, args.eval_seed, keep / f"{_pd_key(g)}-{h:g}cm.json")
+            )
+    print(f"{len(jobs)} controllers x heights, {args.floors} floors each", file=sys.stderr)
+    with ProcessPoolExecutor(args.workers) as pool:
+        outcomes = {(k, h): np.array(hits) for k, h, hits in pool.map(_walk, jobs)}
+
+    rows = []
+    for h in args.heights:
+        mat = np.array([outcomes[(f"seed{s}", h)] for s in sorted(walkers)])
+        row: dict[str, Any] = {
+            "experiment": args.experiment,
+            "height_cm": h,
+            "seeds": len(walkers),
+            "floors": args.floors,
+            "eval_seed": args.eval_seed,
+            "learned": _triple(two_way_bootstrap_interval(mat)),
+            "learned_per_seed": [float(x) for x in mat.mean(axis=1)],
+        }
+        for g in pds:
+            hits = outcomes[(_pd_key(g), h)]
+            row[_pd_key(g)] = _triple(wilson_interval(int(hits.sum()), hits.size))
+            row[f"learned_minus_{_pd_key(g)}"] = _triple(two_way_bootstrap_interval(mat, hits))
+        rows.append(row)
+        cells = [f"learned {row['learned'][0]:.3f} [{row['learned'][1]:.3f}, {row['learned'][2]:.3f}]"]
+        for g in pds:
+            k, d = _pd_key(g), row[f"learned_minus_{_pd_key(g)}"]
+            cells.append(f"{k} {row[k][0]:.3f}; learned - it {d[0]:+.3f} [{d[1]:+.3f}, {d[2]:+.3f}]")
+        print(f"{h:g} cm: " + "; ".join(cells))
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    if args.plot:
+        _plot(rows, pds, args.experiment, args.plot)
+
+
+def _plot(rows: list[dict[str, Any]], pds: list[PDGains], name: str, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    heights = [r["height_cm"] for r in rows]
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    lines = [(f"{name} ({rows[0]['seeds']} seeds)", "learned", "-o")]
+    lines += [
+        (f"PD Kp {g.kp_nm_per_rad:g}, Kd {g.kd_nms_per_rad:g}, ref {g.reference_rad:g}", _pd_key(g), "--s")
+        for g in pds
+    ]
+    for label, key, style in lines:
+        est = np.array([r[key][0] for r in rows])
+        err = np.array([[r[key][0] - r[key][1] for r in rows], [r[key][2] - r[key][0] for r in rows]])
+        ax.errorbar(heights, est, yerr=err, fmt=style, capsize=3, label=label)
+    ax.set_xlabel("tile height (cm): heights uniform in [0, h]")
+    ax.set_ylabel(f"success: 16 footsteps on {rows[0]['floors']} floors")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Success against tile height (95 % intervals)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+
+
+if __name__ == "__main__":
+    main()
