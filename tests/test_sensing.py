@@ -173,3 +173,15 @@ def test_bad_sensing_options_are_one_line(
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1, err
     assert match in err
+
+
+def test_transfer_takes_other_pd_gains(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["transfer", "--pd", "--pd-gains", "40,2,0.7", "--conditions", "nominal", "--json"]
+    assert main(argv) == 0
+    default, robust = json.loads(capsys.readouterr().out)["controllers"]
+    assert (default["source"], robust["source"]) == ("pd", "pd 40,2,0.7")
+    # The robust gains pay about 3.4 times the default's motor work on the flat floor.
+    assert robust["conditions"][0]["cost_of_transport"] > 3 * default["conditions"][0]["cost_of_transport"]
+    for bad in ("40,2", "40,2,5", "a,b,c"):
+        assert main(["transfer", "--pd-gains", bad]) == 2
+        assert "--pd-gains" in capsys.readouterr().err

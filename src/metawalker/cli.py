@@ -699,7 +699,7 @@ def cmd_transfer(args: argparse.Namespace) -> int:
     from metawalker.task.perturbations import MIX, Perturbations, physics_steps
     from metawalker.task.spec import TaskSpec
 
-    if not args.policies and not args.pd:
+    if not args.policies and not args.pd and not args.pd_gains:
         raise UsageError("metawalker transfer: give one or more policy files, or --pd for Meta's PD")
     controllers = []
     for name in args.policies:
@@ -709,10 +709,12 @@ def cmd_transfer(args: argparse.Namespace) -> int:
             raise UsageError(f"metawalker transfer: {exc}") from None
         controllers.append((name, policy, policy_spec(policy)))
     sensing = _sensing(args, "metawalker transfer")
-    if args.pd:
-        # On the robot link Meta's PD runs in the on-board runtime (a residual with a zero table).
-        pd = PDController() if sensing.exact else pd_policy(PDGains())
-        controllers.append(("pd", pd, TaskSpec()))
+    # On the robot link Meta's PD runs in the on-board runtime (a residual with a zero table).
+    for source, gains in ([("pd", PDGains())] if args.pd else []) + [
+        (f"pd {g.kp_nm_per_rad:g},{g.kd_nms_per_rad:g},{g.reference_rad:g}", g) for g in args.pd_gains
+    ]:
+        pd = PDController(gains) if sensing.exact else pd_policy(gains)
+        controllers.append((source, pd, TaskSpec()))
     overrides = _perturbation_overrides(args.set, "transfer")
     conditions = (
         tuple(_names(args.conditions, "--conditions", "transfer")) if args.conditions is not None else None
@@ -755,7 +757,7 @@ def cmd_transfer(args: argparse.Namespace) -> int:
         if isinstance(controller, Policy) and sensing.exact:
             controller = controller.greedy_controller()
         if isinstance(controller, Policy):  # as the robot runs it: the on-board runtime on the link
-            name = "Meta's PD" if source == "pd" else controller.greedy_controller().name
+            name = "Meta's PD" if source.startswith("pd") else controller.greedy_controller().name
             bar.set_postfix_str(name, refresh=False)
             try:
                 result = evaluate_on_link(controller, spec, settings, sensing, name)
@@ -1242,6 +1244,24 @@ def _check_save_path(name: str, path: Path, force: bool) -> None:
         raise UsageError(f"{name}: --save {path} exists; choose another file, or --force to replace it")
     if not os.access(path.parent, os.W_OK):
         raise UsageError(f"{name}: --save {path}: cannot write in {path.parent}")
+
+
+def _pd_gains(text: str) -> Any:
+    """An argparse type: Meta's PD gains as KP,KD,REF."""
+    from metawalker.control.gains import RESIDUAL_RANGES, PDGains
+
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 3:
+        raise argparse.ArgumentTypeError(f"--pd-gains takes KP,KD,REF (three numbers), got {text!r}")
+    for value, (low, high, unit) in zip(values, RESIDUAL_RANGES.values(), strict=True):
+        if not (math.isfinite(value) and low <= value <= high):
+            raise argparse.ArgumentTypeError(
+                f"--pd-gains {text}: {value:g} is outside [{low:g}, {high:g}] {unit}"
+            )
+    return PDGains(*values)
 
 
 def _add_sensing(p: argparse.ArgumentParser) -> None:
@@ -1752,6 +1772,15 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("policies", nargs="*", metavar="POLICY", help="policy files (.npz)")
     tr.add_argument(
         "--pd", action="store_true", help="also evaluate Meta's PD (at 2 kHz in the physics loop)"
+    )
+    tr.add_argument(
+        "--pd-gains",
+        action="append",
+        default=[],
+        type=_pd_gains,
+        metavar="KP,KD,REF",
+        help="also Meta's PD with these gains (N m/rad, N m s/rad, rad; repeatable), e.g. 40,2,0.7 for "
+        "the gain grid's most tile-robust",
     )
     tr.add_argument(
         "--episodes",

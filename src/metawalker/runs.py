@@ -116,7 +116,7 @@ PRESETS: dict[str, Preset] = {
         ),
         Preset(
             "residual_cheap",
-            "the residual on the gain grid's cheapest PD (Kp 15, Kd 3, reference 0.6 rad), for the CoT problem",
+            "the residual on the gain grid's cheapest PD (Kp 15, Kd 3, reference 0.6 rad), for the CoT",
             _RESIDUAL | _CHEAP_PD,
         ),
     )
