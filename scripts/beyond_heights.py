@@ -49,10 +49,10 @@ def _pd_key(g: PDGains) -> str:
 
 
 def _walk(
-    job: tuple[str, Path | None, PDGains | None, float, int, int, Path],
+    job: tuple[str, Path | None, PDGains | None, float, int, int, Path, Path],
 ) -> tuple[str, float, list[float]]:
     """One controller on ``floors`` floors at ``height_cm``, kept in ``path`` (the worker's job)."""
-    key, policy_file, gains, height_cm, floors, seed, path = job
+    key, policy_file, gains, height_cm, floors, seed, path, also = job
     digest = file_sha256(policy_file) if policy_file is not None else None
     if path.is_file():
         kept = read_json(path)
@@ -63,6 +63,11 @@ def _walk(
         controller, config = policy.greedy_controller(), RunConfig.from_dict(policy.config)
     else:
         controller, config = PDController(gains), RunConfig()
+    if also.is_file():  # scripts/more_floors.py's outcomes on the same floors
+        kept = read_json(also)
+        same = abs(float(kept["height_cm"]) - height_cm) < 1e-9 and int(kept["eval_seed"]) == seed
+        if same and len(kept["runs"]) == floors and kept.get("policy_sha256") == digest:
+            return key, height_cm, floor_outcomes(kept, config.max_footsteps).tolist()
     ev = evaluate_on_floors(controller, config, height_cm / 100.0, floors, seed)
     ev |= {"controller": key, "policy_sha256": digest, "max_footsteps": config.max_footsteps}
     if gains is not None:
@@ -110,25 +115,17 @@ def main() -> None:
         parser.error(f"{args.experiment}: no finished learned runs in {args.results}")
     keep = args.results / f"heights-floors{args.floors}-seed{args.eval_seed}"
     pds = [META_PD, *variants]
+    other = args.results / f"floors{args.floors}-seed{args.eval_seed}"
     jobs = []
     for h in args.heights:
         for seed, run in sorted(walkers.items()):
             policy = args.results / "runs" / run.run_id / "policy.npz"
-            jobs.append(
-                (
-                    f"seed{seed}",
-                    policy,
-                    None,
-                    h,
-                    args.floors,
-                    args.eval_seed,
-                    keep / f"{run.run_id}-{h:g}cm.json",
-                )
-            )
+            path, also = keep / f"{run.run_id}-{h:g}cm.json", other / f"{run.run_id}.json"
+            jobs.append((f"seed{seed}", policy, None, h, args.floors, args.eval_seed, path, also))
         for g in pds:
-            jobs.append(
-                (_pd_key(g), None, g, h, args.floors, args.eval_seed, keep / f"{_pd_key(g)}-{h:g}cm.json")
-            )
+            also = other / f"pd-{g.kp_nm_per_rad:g}-{g.kd_nms_per_rad:g}-{g.reference_rad:g}-{h:g}.json"
+            path = keep / f"{_pd_key(g)}-{h:g}cm.json"
+            jobs.append((_pd_key(g), None, g, h, args.floors, args.eval_seed, path, also))
     print(f"{len(jobs)} controllers x heights, {args.floors} floors each", file=sys.stderr)
     with ProcessPoolExecutor(args.workers) as pool:
         outcomes = {(k, h): np.array(hits) for k, h, hits in pool.map(_walk, jobs)}
