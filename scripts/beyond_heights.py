@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import astuple
@@ -32,7 +33,6 @@ import numpy as np
 
 from metawalker.control.pd import PDController, PDGains
 from metawalker.experiments.config import MAX_EVAL_FLOORS
-from metawalker.experiments.floors import floor_outcomes
 from metawalker.experiments.tasks import evaluate_on_floors
 from metawalker.experiments.transfer import file_sha256
 from metawalker.io.files import read_json, write_json_atomic
@@ -40,8 +40,13 @@ from metawalker.io.policyfile import load_policy
 from metawalker.report.analysis import load_runs, manifest_experiments
 from metawalker.report.stats import two_way_bootstrap_interval, wilson_interval
 from metawalker.runs import RunConfig
+from metawalker.task.spec import Outcome
 
 META_PD = PDGains()
+SUCCESS_AT = 16
+"""Footsteps of a successful walk (the paper's test runs)."""
+SECONDS_PER_FOOTSTEP = 1.2
+"""A capped walk's time limit per footstep of its cap (s): Meta's gaits take 0.55-0.9 s a footstep."""
 
 
 def _pd_key(g: PDGains) -> str:
@@ -49,31 +54,59 @@ def _pd_key(g: PDGains) -> str:
 
 
 def _walk(
-    job: tuple[str, Path | None, PDGains | None, float, int, int, Path, Path],
-) -> tuple[str, float, list[float]]:
-    """One controller on ``floors`` floors at ``height_cm``, kept in ``path`` (the worker's job)."""
-    key, policy_file, gains, height_cm, floors, seed, path, also = job
+    job: tuple[str, Path | None, PDGains | None, float, int, int, int, Path, Path],
+) -> tuple[str, float, list[int], list[bool]]:
+    """One controller on ``floors`` floors at ``height_cm`` with a cap of ``cap`` footsteps, kept in
+    ``path`` (the worker's job): the footsteps of every walk, and whether it ended by a fall."""
+    key, policy_file, gains, height_cm, floors, seed, cap, path, also = job
     digest = file_sha256(policy_file) if policy_file is not None else None
-    if path.is_file():
-        kept = read_json(path)
-        if kept.get("policy_sha256") == digest and kept.get("floors") == floors:
-            return key, height_cm, floor_outcomes(kept, int(kept["max_footsteps"])).tolist()
+    for kept_path in (path, also):
+        if not kept_path.is_file():
+            continue
+        kept = read_json(kept_path)
+        same = abs(float(kept["height_cm"]) - height_cm) < 1e-9 and int(kept["eval_seed"]) == seed
+        capped = int(kept.get("max_footsteps", SUCCESS_AT)) == cap
+        if same and capped and len(kept["runs"]) == floors and kept.get("policy_sha256") == digest:
+            return key, height_cm, *_ends(kept)
     if policy_file is not None:
         policy = load_policy(policy_file)
         controller, config = policy.greedy_controller(), RunConfig.from_dict(policy.config)
     else:
         controller, config = PDController(gains), RunConfig()
-    if also.is_file():  # scripts/more_floors.py's outcomes on the same floors
-        kept = read_json(also)
-        same = abs(float(kept["height_cm"]) - height_cm) < 1e-9 and int(kept["eval_seed"]) == seed
-        if same and len(kept["runs"]) == floors and kept.get("policy_sha256") == digest:
-            return key, height_cm, floor_outcomes(kept, config.max_footsteps).tolist()
+    timeout = max(config.episode_timeout_s, SECONDS_PER_FOOTSTEP * cap)
+    config = RunConfig.from_dict(config.to_dict() | {"max_footsteps": cap, "episode_timeout_s": timeout})
     ev = evaluate_on_floors(controller, config, height_cm / 100.0, floors, seed)
-    ev |= {"controller": key, "policy_sha256": digest, "max_footsteps": config.max_footsteps}
+    ev |= {"controller": key, "policy_sha256": digest, "max_footsteps": cap}
     if gains is not None:
         ev["gains"] = list(astuple(gains))
     write_json_atomic(path, ev)
-    return key, height_cm, floor_outcomes(ev, config.max_footsteps).tolist()
+    return key, height_cm, *_ends(ev)
+
+
+def _ends(ev: dict[str, Any]) -> tuple[list[int], list[bool]]:
+    return [int(r["footsteps"]) for r in ev["runs"]], [
+        r["ended_by"] == Outcome.FELL.value for r in ev["runs"]
+    ]
+
+
+def first_passage(footsteps: np.ndarray, fell: np.ndarray, draws: int = 2000) -> list[float]:
+    """Mean footsteps to a fall (est, 95 % low, high): footsteps walked over falls, every walk counted
+    (a capped walk is censored: its footsteps count, no fall), as the MLE of a constant fall rate per
+    footstep; the interval a bootstrap over the rows (seeds) and columns (floors) together. ``inf``
+    when nothing fell."""
+    footsteps, fell = np.atleast_2d(footsteps).astype(float), np.atleast_2d(fell).astype(float)
+
+    def ratio(f: np.ndarray, d: np.ndarray) -> float:
+        return float(f.sum() / d.sum()) if d.sum() > 0 else math.inf
+
+    rng = np.random.default_rng(0)
+    n_rows, n_cols = footsteps.shape
+    boot = []
+    for _ in range(draws):
+        r, c = rng.integers(0, n_rows, n_rows), rng.integers(0, n_cols, n_cols)
+        boot.append(ratio(footsteps[np.ix_(r, c)], fell[np.ix_(r, c)]))
+    low, high = np.percentile(boot, [2.5, 97.5], method="nearest")
+    return [ratio(footsteps, fell), float(low), float(high)]
 
 
 def _triple(ci: Any) -> list[float]:
@@ -89,6 +122,13 @@ def main() -> None:
     parser.add_argument("--eval-seed", type=int, default=1000, help="seed of the floors (default 1000)")
     parser.add_argument(
         "--pd", action="append", default=[], metavar="KP,KD,REF", help="Meta's PD with these gains too"
+    )
+    parser.add_argument(
+        "--max-footsteps",
+        type=int,
+        default=SUCCESS_AT,
+        metavar="N",
+        help="walk up to N footsteps (default 16; more: the mean first-passage time, footsteps to a fall)",
     )
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     parser.add_argument("--out", type=Path, help="write one JSON object per height here")
@@ -113,7 +153,11 @@ def main() -> None:
     }
     if not walkers:
         parser.error(f"{args.experiment}: no finished learned runs in {args.results}")
-    keep = args.results / f"heights-floors{args.floors}-seed{args.eval_seed}"
+    if not SUCCESS_AT <= args.max_footsteps <= 1000:
+        parser.error(f"--max-footsteps must be in [{SUCCESS_AT}, 1000], got {args.max_footsteps}")
+    cap = args.max_footsteps
+    suffix = "" if cap == SUCCESS_AT else f"-cap{cap}"
+    keep = args.results / f"heights-floors{args.floors}-seed{args.eval_seed}{suffix}"
     pds = [META_PD, *variants]
     other = args.results / f"floors{args.floors}-seed{args.eval_seed}"
     jobs = []
@@ -121,14 +165,15 @@ def main() -> None:
         for seed, run in sorted(walkers.items()):
             policy = args.results / "runs" / run.run_id / "policy.npz"
             path, also = keep / f"{run.run_id}-{h:g}cm.json", other / f"{run.run_id}.json"
-            jobs.append((f"seed{seed}", policy, None, h, args.floors, args.eval_seed, path, also))
+            jobs.append((f"seed{seed}", policy, None, h, args.floors, args.eval_seed, cap, path, also))
         for g in pds:
             also = other / f"pd-{g.kp_nm_per_rad:g}-{g.kd_nms_per_rad:g}-{g.reference_rad:g}-{h:g}.json"
             path = keep / f"{_pd_key(g)}-{h:g}cm.json"
-            jobs.append((_pd_key(g), None, g, h, args.floors, args.eval_seed, path, also))
+            jobs.append((_pd_key(g), None, g, h, args.floors, args.eval_seed, cap, path, also))
     print(f"{len(jobs)} controllers x heights, {args.floors} floors each", file=sys.stderr)
     with ProcessPoolExecutor(args.workers) as pool:
-        outcomes = {(k, h): np.array(hits) for k, h, hits in pool.map(_walk, jobs)}
+        walked = {(k, h): (np.array(f), np.array(d)) for k, h, f, d in pool.map(_walk, jobs)}
+    outcomes = {key: (f >= SUCCESS_AT).astype(float) for key, (f, _) in walked.items()}
 
     rows = []
     for h in args.heights:
@@ -146,11 +191,24 @@ def main() -> None:
             hits = outcomes[(_pd_key(g), h)]
             row[_pd_key(g)] = _triple(wilson_interval(int(hits.sum()), hits.size))
             row[f"learned_minus_{_pd_key(g)}"] = _triple(two_way_bootstrap_interval(mat, hits))
+        if cap > SUCCESS_AT:
+            row["max_footsteps"] = cap
+            steps = np.array([walked[(f"seed{s}", h)][0] for s in sorted(walkers)])
+            falls = np.array([walked[(f"seed{s}", h)][1] for s in sorted(walkers)])
+            row["learned_mfpt"] = first_passage(steps, falls)
+            for g in pds:
+                row[f"{_pd_key(g)}_mfpt"] = first_passage(*walked[(_pd_key(g), h)])
         rows.append(row)
         cells = [f"learned {row['learned'][0]:.3f} [{row['learned'][1]:.3f}, {row['learned'][2]:.3f}]"]
         for g in pds:
             k, d = _pd_key(g), row[f"learned_minus_{_pd_key(g)}"]
             cells.append(f"{k} {row[k][0]:.3f}; learned - it {d[0]:+.3f} [{d[1]:+.3f}, {d[2]:+.3f}]")
+        if cap > SUCCESS_AT:
+            cells += [
+                f"{k.removesuffix('_mfpt')} to a fall {v[0]:.1f} [{v[1]:.1f}, {v[2]:.1f}] footsteps"
+                for k, v in row.items()
+                if k.endswith("_mfpt")
+            ]
         print(f"{h:g} cm: " + "; ".join(cells))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -200,3 +200,36 @@ def test_gait_over_time_sets_a_change_against_the_baseline_paired_over_seeds(cap
     # seeds 0 and 1 only: +10 and +5 percentage points less drift, the interval spanning both
     assert "paired over 2 seeds" in text
     assert "speed [m/s]: +7.5 [+5.0, +10.0] (n = 2)" in text
+
+
+def test_beyond_heights_walks_every_controller_on_the_same_floors(
+    two_robustness_experiments: Path, tmp_path: Path
+) -> None:
+    """The learned walker at its own height repeats its evaluation; at another height, and Meta's PD
+    with other gains, walk the same floors; a cap past 16 footsteps gives the first-passage time."""
+    out = two_robustness_experiments
+    cmd = [sys.executable, str(SCRIPTS / "beyond_heights.py"), str(out), "--experiment", "base"]
+    cmd += ["--floors", "2", "--heights", "1", "0.5", "--pd", "40,2,0.7", "--out", str(tmp_path / "h.jsonl")]
+    subprocess.run([*cmd, "--plot", str(tmp_path / "h.png")], capture_output=True, text=True, check=True)
+    rows = [json.loads(line) for line in (tmp_path / "h.jsonl").read_text().splitlines()]
+    assert [r["height_cm"] for r in rows] == [1.0, 0.5] and (tmp_path / "h.png").stat().st_size > 0
+    results = json.loads((out / "report" / "results.json").read_text())
+    own = results["experiments"]["base"]["robustness"]["rows"][0]
+    assert rows[0]["learned"][0] == pytest.approx(own["learned_mean"])  # its own 2 floors at 1 cm
+    assert rows[0]["pd_20_3_0.6"][0] == pytest.approx(own["pd"])
+    assert set(rows[1]) >= {"pd_40_2_0.7", "learned_minus_pd_40_2_0.7"}
+    capped = subprocess.run([*cmd, "--max-footsteps", "24"], capture_output=True, text=True, check=True)
+    row = json.loads((tmp_path / "h.jsonl").read_text().splitlines()[0])
+    assert row["max_footsteps"] == 24 and "to a fall" in capped.stdout
+    est, low, high = row["pd_20_3_0.6_mfpt"]
+    assert est > 0 and low <= est <= high
+    bad = subprocess.run([*cmd, "--max-footsteps", "3"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "--max-footsteps" in bad.stderr
+
+
+def test_first_passage_counts_censored_walks_and_falls() -> None:
+    fp = _script("beyond_heights").first_passage
+    # Walks of 10 and 30 footsteps that fell, one capped at 40 (censored): 80 footsteps, 2 falls.
+    est, low, high = fp(np.array([[10, 30, 40]]), np.array([[True, True, False]]))
+    assert est == 40.0 and low <= est <= high
+    assert fp(np.array([[40, 40]]), np.array([[False, False]]))[0] == float("inf")
