@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -13,9 +14,13 @@ from metawalker.experiments.tasks import Task
 from metawalker.io.policyfile import load_policy
 from metawalker.learning.qlambda import LearningController, QLambdaAgent
 from metawalker.runs import PRESETS, RunConfig, learn, make_episode
-from metawalker.runtime import OnboardController
+from metawalker.runtime import OnboardController, run_loop
+from metawalker.runtime.robotstate import read_robot_state
 from metawalker.sim.walker import Walker
 from metawalker.task.episode import Episode, run_episode
+
+SMALL = {"table_size": 2**14}
+"""A small table: the C export compiles in a second."""
 
 
 def _spelled_out(name: str) -> dict:
@@ -179,12 +184,44 @@ def test_the_on_board_runtime_runs_the_residual_tick_by_tick_as_the_simulator(tm
     assert ctl.weights.tobytes() != policy.weights.tobytes()
 
 
-def test_the_c_export_refuses_a_residual_policy_naming_the_runtime_that_runs_it(tmp_path: Path) -> None:
-    from metawalker.runtime.cexport import export_c
+@pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc) on this machine")
+@pytest.mark.parametrize("learning", [False, True])
+def test_the_c_controller_runs_the_residual_as_the_on_board_runtime(tmp_path: Path, learning: bool) -> None:
+    """The exported C controller, in its own process on the robot link (unpaced: no command late),
+    runs Meta's PD with the learned offsets at every tick: its walk on tiles, greedy or learning, is
+    the NumPy runtime's bit for bit (which is the simulator's, above), and so are the weights."""
+    from metawalker.runtime.cloop import CControllerProcess, build_robot_program, run_c_loop
+    from metawalker.sim.link import SimLink
 
-    policy = load_policy(Path(__file__).parents[1] / "docs" / "policies" / "residual_robust_tiles1p5cm.npz")
-    assert policy.greedy_controller().inner_pd[0] == PDGains(40.0, 2.0, 0.7)
-    for learning in (False, True):
-        with pytest.raises(ValueError, match=r"residual on Meta's PD.*metawalker onboard"):
-            export_c(policy, tmp_path / "c", learning=learning)
-    assert not (tmp_path / "c").exists()  # refused before a file is written
+    config = RunConfig.from_dict(
+        {"preset": "residual_robust", "seed": 4, "minutes": 0.3, "terrain": "tiles:1.5", "tiles": SMALL}
+    )
+    learn(config, out_dir=tmp_path)
+    policy = load_policy(tmp_path / "policy.npz")
+    assert len(set(policy.weights.tolist())) > 1
+
+    def link() -> SimLink:
+        return SimLink(make_episode(config, "tiles:1.5:3").walker)
+
+    program = build_robot_program(policy, tmp_path / "c", learning=learning)
+    python_link, c_link = link(), link()
+    ctl = OnboardController(policy, keep_learning=learning)
+    expected = run_loop(python_link, ctl, 6.0)
+    process = CControllerProcess(program, tmp_path / "robot.state")
+    try:
+        got = run_c_loop(c_link, process, 6.0, realtime=False, restart_after_end=learning)
+        if learning:
+            process.save()
+    finally:
+        process.close()
+    assert got.footsteps == expected.footsteps >= 4 and got.outcomes == expected.outcomes
+    assert (got.ticks, got.motor_work_j, got.distance_m) == (
+        expected.ticks,
+        expected.motor_work_j,
+        expected.distance_m,
+    )
+    assert c_link.walker.data.qpos.tobytes() == python_link.walker.data.qpos.tobytes()
+    assert got.late_commands == 0
+    if learning:
+        assert got.episodes == expected.episodes
+        assert read_robot_state(tmp_path / "robot.state").weights.tobytes() == ctl.weights.tobytes()

@@ -263,6 +263,17 @@ def _header(
         ("MW_THIGH_M", _hex(robot.upper_leg.length_m), "hip to knee (m)"),
         ("MW_SHANK_M", _hex(robot.lower_leg.length_m), "knee to ankle (m)"),
     ]
+    residual = residual_inner_pd(config)
+    settings.append(
+        ("MW_RESIDUAL", str(int(residual is not None)), "1: the actions are offsets on Meta's PD")
+    )
+    if residual is not None:
+        gains = residual[0]
+        settings += [
+            ("MW_PD_KP", _hex(gains.kp_nm_per_rad), "the residual's PD gain on the thighs' lead (N m/rad)"),
+            ("MW_PD_KD", _hex(gains.kd_nms_per_rad), "its gain on the lead's rate (N m s/rad)"),
+            ("MW_PD_REFERENCE_RAD", _hex(gains.reference_rad), "its reference lead (rad)"),
+        ]
     if learning:
         settings += _learning_settings(policy, seed)
     defines = "\n".join(
@@ -401,11 +412,6 @@ def export_c(
     """
     weights = weights if weights is not None else ("float64" if learning else DEFAULT_WEIGHTS)
     _weight_type(weights)
-    if residual_inner_pd(policy.config) is not None:
-        raise ValueError(
-            "the policy is a residual on Meta's PD (config.residual_pd_nm > 0), which the C controller "
-            "does not run yet: run it on board with 'metawalker onboard' (the NumPy runtime does)"
-        )
     if learning and weights not in LEARNING_WEIGHTS:
         raise ValueError(
             f"a learning export updates its table in place: weights float64 or float32, not {weights}"

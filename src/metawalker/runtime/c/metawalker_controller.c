@@ -288,6 +288,25 @@ static mw_command mw_command_now(const mw_controller *c)
     return cmd;
 }
 
+#if MW_RESIDUAL
+/* Meta's PD on the last readings plus the action's offset, clipped, mirrored by the stance leg
+ * (control.gains.PDGains.torque and OnboardController._set_torque, in the same order). */
+static void mw_set_torque(mw_controller *c)
+{
+    const mw_readings *r = &c->prev;
+    const int stance = (int)c->ks[MW_KS_STANCE];
+    const double limit = MW_TORQUE_LIMIT_NM;
+    double offset = mw_actions[c->action];
+    double lead = stance == 0 ? r->hip_l_rad - r->hip_r_rad : r->hip_r_rad - r->hip_l_rad;
+    double lead_rate = stance == 0 ? r->hip_rate_l_rps - r->hip_rate_r_rps : r->hip_rate_r_rps - r->hip_rate_l_rps;
+    double tau = MW_PD_KP * (MW_PD_REFERENCE_RAD - lead) - MW_PD_KD * lead_rate;
+    if (offset != 0.0) {
+        tau += offset;
+    }
+    tau = tau > limit ? limit : (tau < -limit ? -limit : tau);
+    c->torque_nm = stance == 1 ? -tau : tau;
+}
+#else
 static void mw_set_torque(mw_controller *c)
 {
     double swing = mw_actions[c->action];
@@ -295,6 +314,7 @@ static void mw_set_torque(mw_controller *c)
     const double limit = MW_TORQUE_LIMIT_NM;
     c->torque_nm = tau > limit ? limit : (tau < -limit ? -limit : tau);
 }
+#endif
 
 static int mw_state_finite(const double state[MW_N_STATE])
 {
@@ -760,6 +780,9 @@ mw_command mw_physics_tick(mw_controller *c, const mw_readings *r)
 #endif
     c->prev = *r;
     c->ticks += 1;
+#if MW_RESIDUAL
+    mw_set_torque(c); /* Meta's PD, at every hardware tick, on the new readings */
+#endif
     if (fell) {
 #if MW_LEARNING
         mw_end_control_step(c, r, MW_END_FELL);
