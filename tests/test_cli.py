@@ -242,3 +242,25 @@ def test_simulate_takes_every_kind_of_controller(capsys: pytest.CaptureFixture[s
     pd = results["pd"]
     assert pd["positive_work_cost_of_transport"] < pd["cost_of_transport"]
     assert 0.3 < pd["step_length_m"] < 0.5
+
+
+def test_continuing_is_the_librarys_and_the_command_line_gives_the_same_policy(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from metawalker.runs import Continuation
+
+    first = tmp_path / "first"
+    assert main(["learn", "--seed", "3", "--minutes", "0.2", "--quiet", "--out", str(first)]) == 0
+    argv = ["learn", "--from", str(first / "policy.npz"), "--minutes", "0.2", "--quiet"]
+    assert main([*argv, "--out", str(tmp_path / "cli")]) == 0
+    capsys.readouterr()
+    cont = Continuation.from_policy(
+        load_policy(first / "policy.npz"), {"minutes": 0.2}, str(first / "policy.npz")
+    )
+    assert cont.name == "walk-seed3-0.4min"
+    cont.learn(out_dir=tmp_path / "lib")
+    cli, lib = load_policy(tmp_path / "cli" / "policy.npz"), load_policy(tmp_path / "lib" / "policy.npz")
+    assert cli.weights.tobytes() == lib.weights.tobytes()
+    assert cli.metadata["learning_time_s"] == lib.metadata["learning_time_s"]
+    with pytest.raises(ValueError, match="torque"):
+        Continuation.from_policy(load_policy(first / "policy.npz"), {"torque_limit_nm": 6.0})

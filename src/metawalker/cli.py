@@ -825,7 +825,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
 
     from metawalker.configtools import ConfigError
     from metawalker.io.policyfile import PolicyFileError, load_policy
-    from metawalker.runs import RunConfig, check_coder_fits, learn
+    from metawalker.runs import Continuation, RunConfig, learn
 
     if args.out is not None and not args.out.strip():
         raise UsageError("metawalker learn: --out needs a folder, got an empty path")
@@ -836,37 +836,23 @@ def cmd_learn(args: argparse.Namespace) -> int:
         fields["randomize"] = args.randomize
     if args.preset is not None:
         fields["preset"] = args.preset
-    initial, init, origin, t0, runs0, coder = None, None, None, 0.0, 0, None
-    if args.from_file:
-        try:
-            policy = load_policy(args.from_file)
-        except PolicyFileError as exc:
-            raise UsageError(f"metawalker learn: {exc}") from None
-        _check_rates(policy.walker_settings(), fields, args.force_rate, "learn")
-        base = RunConfig.from_dict(policy.config, "policy.config")
-        initial, init, coder = policy.weights, policy.init, policy.coder
-        t0 = float(policy.metadata.get("learning_time_s", 0.0))
-        runs0 = int(policy.metadata.get("learning_runs", 0))
-        origin = {
-            "policy": str(args.from_file),
-            "checksum": policy.metadata["checksum"],
-            "learning_time_s": t0,
-        }
-        data = base.to_dict() | fields
-    else:
-        data = fields
+    continued = None
     try:
-        config = RunConfig.from_dict(data, "learn")
-        if coder is not None:
-            check_coder_fits(coder, config)
+        if args.from_file:
+            try:
+                policy = load_policy(args.from_file)
+            except PolicyFileError as exc:
+                raise UsageError(f"metawalker learn: {exc}") from None
+            _check_rates(policy.walker_settings(), fields, args.force_rate, "learn")
+            continued = Continuation.from_policy(policy, fields, str(args.from_file))
+            config, name, start = continued.config, continued.name, continued.learning_time_s / 60.0
+        else:
+            config = RunConfig.from_dict(fields, "learn")
+            name, start = f"{config.problem}-seed{config.seed}", 0.0
     except ConfigError as exc:
         raise UsageError(f"metawalker learn: {exc}") from None
     except ValueError as exc:
         raise UsageError(f"metawalker learn: cannot continue {args.from_file}: {exc}") from None
-    name = f"{config.problem}-seed{config.seed}"
-    if args.from_file:  # not the folder the policy came from: name it by the learning time behind it
-        total = t0 / 60.0 + config.minutes
-        name += f"-{round(total)}min" if total >= 1.0 else f"-{total:.2g}min"
     out = Path(args.out) if args.out is not None else Path("runs") / name
     from metawalker.io.store import FolderBusyError, NotOurFolderError, check_replaceable, staged_folder
 
@@ -882,7 +868,6 @@ def cmd_learn(args: argparse.Namespace) -> int:
         disable=args.json or args.quiet,
         bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} sim min [{elapsed}<{remaining}{postfix}]",
     )
-    start = t0 / 60.0
 
     def progress(minutes: float, test: Any) -> None:
         if test is not None:
@@ -894,17 +879,10 @@ def cmd_learn(args: argparse.Namespace) -> int:
 
     try:
         with staged_folder(out, replace=args.force) as build:  # in place whole, or not at all
-            result = learn(
-                config,
-                initial_weights=initial,
-                weights_init=init,
-                initial_learning_time_s=t0,
-                initial_learning_runs=runs0,
-                out_dir=build,
-                progress=progress,
-                origin=origin,
-                coder=coder,
-            )
+            if continued is not None:
+                result = continued.learn(out_dir=build, progress=progress)
+            else:
+                result = learn(config, out_dir=build, progress=progress)
     except refusals as exc:
         raise UsageError(f"metawalker learn: {exc}") from None
     bar.close()

@@ -35,7 +35,7 @@ from metawalker import __version__
 from metawalker.configtools import ConfigError, FieldError, from_dict, to_dict
 from metawalker.control.gains import RESIDUAL_DEFAULTS, RESIDUAL_RANGES, residual_inner_pd, residual_offsets
 from metawalker.io.files import write_json_atomic, write_text_atomic
-from metawalker.io.policyfile import save_policy
+from metawalker.io.policyfile import Policy, save_policy
 from metawalker.learning.qlambda import LearnerParams, LearningController, QLambdaAgent, WeightInit
 from metawalker.learning.tilecoding import TileCoder, TileCodingConfig
 from metawalker.robot.logic import GaitLogic
@@ -441,6 +441,67 @@ def test_result(
     )
 
 
+@dataclass(frozen=True)
+class Continuation:
+    """A session that continues a policy's learning (``metawalker learn --from``): the policy's
+    config with the caller's settings over it, and what :func:`learn` takes to go on from its weights.
+
+    :param config: the session (the policy's settings, then the overrides).
+    :param policy: the policy it continues.
+    :param source: where the policy came from (a path), for the record.
+    """
+
+    config: RunConfig
+    policy: Policy
+    source: str
+
+    @classmethod
+    def from_policy(cls, policy: Policy, overrides: dict[str, Any], source: str = "") -> Continuation:
+        """Continue ``policy`` with ``overrides`` (``RunConfig`` settings, e.g. ``{"minutes": 30}``).
+
+        ``ConfigError`` for a bad setting; ``ValueError`` when the settings change the tile coder
+        (its ranges, tiles or actions: the weights index that coder's tiles).
+        """
+        config = RunConfig.from_dict(
+            RunConfig.from_dict(policy.config, "policy.config").to_dict() | overrides, "learn"
+        )
+        check_coder_fits(policy.coder, config)
+        return cls(config, policy, source)
+
+    @property
+    def learning_time_s(self) -> float:
+        """Learning time behind the policy's weights (s)."""
+        return float(self.policy.metadata.get("learning_time_s", 0.0))
+
+    @property
+    def name(self) -> str:
+        """A folder name: the problem, the seed and the learning time the session ends at."""
+        total = self.learning_time_s / 60.0 + self.config.minutes
+        return f"{self.config.problem}-seed{self.config.seed}-" + (
+            f"{round(total)}min" if total >= 1.0 else f"{total:.2g}min"
+        )
+
+    def learn_options(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`learn` that continue the weights, their tiles and their history."""
+        meta = self.policy.metadata
+        return {
+            "initial_weights": self.policy.weights,
+            "weights_init": self.policy.init,
+            "initial_learning_time_s": self.learning_time_s,
+            "initial_learning_runs": int(meta.get("learning_runs", 0)),
+            "origin": {
+                "policy": self.source,
+                "checksum": meta["checksum"],
+                "learning_time_s": self.learning_time_s,
+            },
+            "coder": self.policy.coder,
+        }
+
+    def learn(self, **options: Any) -> LearnResult:
+        """:func:`learn` this session from the policy's weights; ``options``: ``out_dir``, ``progress``."""
+        return learn(self.config, **self.learn_options(), **options)
+
+
 def learn(
     config: RunConfig,
     *,
@@ -598,6 +659,7 @@ def curve_csv(curve: list[TestResult]) -> str:
 
 __all__ = [
     "PRESETS",
+    "Continuation",
     "LearnResult",
     "Preset",
     "RunConfig",
