@@ -1,7 +1,7 @@
 """The rooms of the package and the one direction of their imports.
 
 The flow is robot -> sim -> task -> control / learning -> io -> runs / runtime -> envs ->
-experiments -> report -> pipeline / analysis -> benchmarks -> cli: a module
+experiments -> report -> pipeline / analysis -> benchmarks -> commands -> cli: a module
 may import from its own room and from rooms before it, never after. Private
 names (``_x``) are not imported across modules. Each module also imports
 alone, in a fresh interpreter, so no import circle hides behind import order.
@@ -31,6 +31,7 @@ ROOMS = [
     ("report",),
     ("pipeline", "analysis"),
     ("benchmarks",),
+    ("commands",),
     ("cli",),
 ]
 """Rooms in flow order; rooms in one tuple are side by side and do not import each other."""

@@ -257,7 +257,9 @@ def test_continuing_is_the_librarys_and_the_command_line_gives_the_same_policy(
     cont = Continuation.from_policy(
         load_policy(first / "policy.npz"), {"minutes": 0.2}, str(first / "policy.npz")
     )
-    assert cont.name == "walk-seed3-0.4min"
+    assert (
+        cont.name == "walk-seed3-0.42min"
+    )  # 0.22 min behind the weights (the run that crossed 0.2), 0.2 more
     cont.learn(out_dir=tmp_path / "lib")
     cli, lib = load_policy(tmp_path / "cli" / "policy.npz"), load_policy(tmp_path / "lib" / "policy.npz")
     assert cli.weights.tobytes() == lib.weights.tobytes()

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from metawalker.cli import GAIT, LEARN_SETTINGS, build_parser, main
+from metawalker.cli import build_parser, main
+from metawalker.commands.common import GAIT, LEARN_SETTINGS
 from metawalker.configtools import FieldError
 from metawalker.control.pd import PDController
 from metawalker.envs.meta import MetaEnv
