@@ -133,6 +133,15 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     parser.add_argument("--out", type=Path, help="write one JSON object per height here")
     parser.add_argument("--plot", type=Path, help="draw success against height here (.png)")
+    parser.add_argument("--label", help="the learned walkers' name in the plot (default: the experiment's)")
+    parser.add_argument(
+        "--line",
+        action="append",
+        default=[],
+        metavar="LABEL=H:EST:LOW:HIGH,...",
+        help="another controller's measured success to draw beside (e.g. the paper's learner, learned at "
+        "each height: results.md), a point per height",
+    )
     args = parser.parse_args()
     try:
         variants = [PDGains(*(float(x) for x in text.split(","))) for text in args.pd]
@@ -214,10 +223,23 @@ def main() -> None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text("".join(json.dumps(r) + "\n" for r in rows))
     if args.plot:
-        _plot(rows, pds, args.experiment, args.plot)
+        try:
+            extra = {
+                label: [tuple(float(x) for x in point.split(":")) for point in points.split(",")]
+                for label, points in (text.split("=", 1) for text in args.line)
+            }
+        except ValueError:
+            parser.error(f"--line takes LABEL=H:EST:LOW:HIGH,..., got {args.line}")
+        _plot(rows, pds, args.label or args.experiment, args.plot, extra)
 
 
-def _plot(rows: list[dict[str, Any]], pds: list[PDGains], name: str, path: Path) -> None:
+def _plot(
+    rows: list[dict[str, Any]],
+    pds: list[PDGains],
+    name: str,
+    path: Path,
+    extra: dict[str, list[tuple[float, ...]]],
+) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -227,13 +249,22 @@ def _plot(rows: list[dict[str, Any]], pds: list[PDGains], name: str, path: Path)
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     lines = [(f"{name} ({rows[0]['seeds']} seeds)", "learned", "-o")]
     lines += [
-        (f"PD Kp {g.kp_nm_per_rad:g}, Kd {g.kd_nms_per_rad:g}, ref {g.reference_rad:g}", _pd_key(g), "--s")
+        (
+            ("Meta's" if g == META_PD else "the grid's")
+            + f" PD Kp {g.kp_nm_per_rad:g}, Kd {g.kd_nms_per_rad:g}, "
+            f"ref {g.reference_rad:g}",
+            _pd_key(g),
+            "--s",
+        )
         for g in pds
     ]
     for label, key, style in lines:
         est = np.array([r[key][0] for r in rows])
-        err = np.array([[r[key][0] - r[key][1] for r in rows], [r[key][2] - r[key][0] for r in rows]])
+        err = np.maximum(0.0, [[r[key][0] - r[key][1] for r in rows], [r[key][2] - r[key][0] for r in rows]])
         ax.errorbar(heights, est, yerr=err, fmt=style, capsize=3, label=label)
+    for label, points in extra.items():
+        h, est, low, high = (np.array(v) for v in zip(*points, strict=True))
+        ax.errorbar(h, est, yerr=np.maximum(0.0, [est - low, high - est]), fmt=":^", capsize=3, label=label)
     ax.set_xlabel("tile height (cm): heights uniform in [0, h]")
     ax.set_ylabel(f"success: 16 footsteps on {rows[0]['floors']} floors")
     ax.set_ylim(-0.02, 1.02)
