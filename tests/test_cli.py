@@ -266,3 +266,25 @@ def test_continuing_is_the_librarys_and_the_command_line_gives_the_same_policy(
     assert cli.metadata["learning_time_s"] == lib.metadata["learning_time_s"]
     with pytest.raises(ValueError, match="torque"):
         Continuation.from_policy(load_policy(first / "policy.npz"), {"torque_limit_nm": 6.0})
+
+
+def test_learn_sets_any_run_setting(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Every run setting is reachable from the command line through --set, checked by RunConfig."""
+    out = tmp_path / "r"
+    argv = ["learn", "--minutes", "0.1", "--quiet", "--out", str(out), "--preset", "residual"]
+    sets = ["--set", "learner.alpha=0.1", "--set", "tiles.n_tilings=8", "--set", "residual_pd_kp=30"]
+    assert main([*argv, *sets]) == 0
+    run = json.loads((out / "config.json").read_text())["run"]
+    assert (run["learner"]["alpha"], run["tiles"]["n_tilings"], run["residual_pd_kp"]) == (0.1, 8, 30.0)
+    assert run["learner"]["n_actions"] == 21  # the preset's, merged key by key with --set's
+    capsys.readouterr()
+    for bad, match in (
+        (["--set", "learner.alfa=0.1"], "unknown key"),
+        (["--set", "learner.alpha=-1"], "learner.alpha"),
+        (["--set", "a.b.c=1"], "table.setting"),
+        (["--set", "seed=3", "--seed", "4"], "both given"),
+        (["--set", "alpha"], "KEY=VALUE"),
+    ):
+        assert main(["learn", "--minutes", "0.1", *bad]) == 2
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and match in err, err

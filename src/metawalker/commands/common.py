@@ -320,6 +320,35 @@ def perturbation_overrides(items: list[str] | None, command: str) -> dict[str, A
     return out
 
 
+def run_overrides(items: list[str] | None, command: str) -> dict[str, Any]:
+    """``--set KEY=VALUE`` items as run settings (``RunConfig`` keys; a dotted key sets a nested table's,
+    e.g. ``learner.alpha=0.1`` or ``tiles.n_tilings=8``; TOML values, a bare word as a string). The
+    run configuration checks the keys and values when it is made."""
+    import tomllib
+
+    out: dict[str, Any] = {}
+    for key, value in set_items(items, command):
+        try:
+            parsed = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            parsed = value  # a bare word: a string setting such as terrain or problem
+        table, *rest = key.split(".")
+        if len(rest) > 1 or not table or (rest and not rest[0]):
+            raise UsageError(
+                f"metawalker {command}: --set {key}: a setting or table.setting, e.g. learner.alpha"
+            )
+        if rest:
+            nested = out.setdefault(table, {})
+            if not isinstance(nested, dict):
+                raise UsageError(f"metawalker {command}: --set {key}: {table} is given as a value too")
+            nested[rest[0]] = parsed
+        elif isinstance(out.get(table), dict):
+            raise UsageError(f"metawalker {command}: --set {key}: {table} is a table; set {table}.KEY")
+        else:
+            out[table] = parsed
+    return out
+
+
 def check_save_path(name: str, path: Path, force: bool) -> None:
     """Refuse a ``--save`` path before the run: a folder, a missing or unwritable folder, or
     an existing file without ``--force``."""

@@ -12,6 +12,7 @@ from metawalker.commands.common import (
     check_rates,
     emit,
     positive_float,
+    run_overrides,
     seed_type,
     spec_options,
     spec_values,
@@ -34,6 +35,10 @@ def cmd_learn(args: argparse.Namespace) -> int:
         fields["randomize"] = args.randomize
     if args.preset is not None:
         fields["preset"] = args.preset
+    for key, value in run_overrides(args.set, "learn").items():
+        if key in fields and not isinstance(value, dict):
+            raise UsageError(f"metawalker learn: --set {key} and its own option are both given; give one")
+        fields[key] = fields[key] | value if isinstance(fields.get(key), dict) else value
     continued = None
     try:
         if args.from_file:
@@ -145,6 +150,14 @@ def register_learn(sub: Any) -> None:
         "given here (which win): " + "; ".join(f"{p.name}: {p.reason}" for p in PRESETS.values()),
     )
     spec_options(lp, LEARN_SETTINGS, "the --from policy's, else ")
+    lp.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="any run setting, with a dotted key for the learner's and the tile coder's (TOML values), "
+        "e.g. --set learner.alpha=0.1 --set tiles.n_tilings=8 --set residual_pd_kp=40; the settings and "
+        "their ranges: docs/learner.md",
+    )
     lp.add_argument(
         "--from",
         dest="from_file",
