@@ -199,3 +199,34 @@ def test_a_policy_runs_on_board_and_in_c_with_the_minimum_step_it_learned_with(t
     header = export_c(policy, tmp_path / "c").files
     text = next(f for f in header if f.name == "metawalker_policy.h").read_text()
     assert f"MW_MIN_STEP_LENGTH_M {(0.05).hex()}" in " ".join(text.split())
+
+
+def test_every_run_setting_is_documented_from_its_one_declaration() -> None:
+    """docs/settings.md is the table the dataclasses declare; each setting has a doc and a default."""
+    from metawalker.runs import settings_markdown, settings_reference
+
+    text = (Path(__file__).parents[1] / "docs" / "settings.md").read_text()
+    assert text.endswith(settings_markdown()), "docs/settings.md is stale: regenerate it (see its top)"
+    keys = [s["key"] for s in settings_reference()]
+    assert len(keys) == len(set(keys)) and all(s["doc"] for s in settings_reference())
+
+
+def test_every_run_setting_reaches_the_run_through_the_command_line() -> None:
+    """``learn --set KEY=VALUE`` with each setting's default gives the default run, and a TOML [run]
+    table with it gives the same: the command line, TOML and the policy's config take every key."""
+    import json
+    import tomllib
+
+    from metawalker.commands.common import run_overrides
+    from metawalker.runs import RunConfig, settings_reference
+
+    default = RunConfig()
+    for s in settings_reference():
+        value = json.dumps(s["default"])
+        from_cli = RunConfig.from_dict(run_overrides([f"{s['key']}={value}"], "learn"), "learn")
+        assert from_cli == default, s["key"]
+        table, _, key = s["key"].rpartition(".")
+        toml = f"[run{'.' + table if table else ''}]\n{key} = {value}\n"
+        run = tomllib.loads(toml)["run"]
+        assert RunConfig.from_dict(run, "run") == default, s["key"]
+        assert RunConfig.from_dict(default.to_dict(), "policy.config") == default

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import csv
 import io
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -45,7 +46,14 @@ from metawalker.sim.machine import run_platform
 from metawalker.sim.walker import Walker
 from metawalker.task.episode import Episode, EpisodeSummary, run_episode
 from metawalker.task.perturbations import CONDITIONS, PerturbedEpisodes, condition
-from metawalker.task.spec import GAIT_SETTINGS, MAX_MINUTES, TaskSpec, require_range, require_terrain
+from metawalker.task.spec import (
+    GAIT_SETTINGS,
+    MAX_MINUTES,
+    TaskSpec,
+    require_range,
+    require_terrain,
+    setting_docs,
+)
 
 CURVE_FIELDS = (
     "test",
@@ -657,6 +665,54 @@ def curve_csv(curve: list[TestResult]) -> str:
     return buf.getvalue()
 
 
+def _param_docs(cls: type) -> dict[str, str]:
+    """``{name: text}`` of the ``:param name: text`` entries of a class's docstring, one line each."""
+    doc = cls.__doc__ or ""
+    found = re.findall(r":param (\w+):(.*?)(?=\n\s*:param |\Z)", doc, flags=re.S)
+    return {name: " ".join(text.split()) for name, text in found}
+
+
+def settings_reference() -> list[dict[str, Any]]:
+    """Every run setting, declared once in the run configuration's dataclasses: ``{"key", "default",
+    "unit", "doc"}`` each, a nested table's keys dotted (``learner.alpha``), in declaration order.
+
+    The key is what a TOML ``[run]`` table, ``metawalker learn --set KEY=VALUE`` and the policy
+    file's config take; ``docs/settings.md`` is this list (``tests/test_settings.py`` checks it).
+    """
+    from dataclasses import fields as dataclass_fields
+
+    declared = setting_docs(TaskSpec)
+    docs = _param_docs(TaskSpec) | _param_docs(RunConfig)
+    run = RunConfig()
+    out: list[dict[str, Any]] = []
+    for f in dataclass_fields(RunConfig):
+        if f.name in ("learner", "tiles"):
+            cls = LearnerParams if f.name == "learner" else TileCodingConfig
+            nested = _param_docs(cls)
+            for g in dataclass_fields(cls):
+                value = to_dict(getattr(getattr(run, f.name), g.name))
+                out.append({"key": f"{f.name}.{g.name}", "default": value, "unit": "", "doc": nested[g.name]})
+            continue
+        if f.name in declared:
+            unit, doc = declared[f.name]["unit"], declared[f.name]["doc"]
+        else:
+            unit, doc = "", docs[f.name]
+        out.append({"key": f.name, "default": to_dict(getattr(run, f.name)), "unit": unit, "doc": doc})
+    return out
+
+
+def settings_markdown() -> str:
+    """:func:`settings_reference` as the Markdown table of ``docs/settings.md``."""
+    import json
+
+    lines = ["| setting | default | unit | what |", "|---|---|---|---|"]
+    for s in settings_reference():
+        default = json.dumps(s["default"])
+        doc = re.sub(r":\w+:`~?([^`]+)`", r"`\1`", s["doc"]).replace("``", "`").replace("|", "\\|")
+        lines.append(f"| `{s['key']}` | `{default}` | {s['unit'] or '-'} | {doc} |")
+    return "\n".join(lines) + "\n"
+
+
 __all__ = [
     "PRESETS",
     "Continuation",
@@ -669,4 +725,6 @@ __all__ = [
     "learn",
     "make_episode",
     "make_walker",
+    "settings_markdown",
+    "settings_reference",
 ]

@@ -78,7 +78,7 @@ class LearnerParams:
     :param trace_threshold: traces below this are dropped. *[choice]* 1e-3
         (0.92^83: traces older than 83 greedy steps).
     :param init_low: weights start uniform in [init_low, init_high] (0).
-    :param init_high: (1).
+    :param init_high: the top of that range (1).
     """
 
     alpha: float = 0.25
