@@ -173,3 +173,31 @@ def test_config_errors_name_the_key_path(data: dict, path: str) -> None:
     with pytest.raises(ConfigError) as info:
         RunConfig.from_dict(data)
     assert str(info.value).startswith(path + ":"), str(info.value)
+
+
+def test_the_learning_curve_is_written_and_read_by_one_declaration(tmp_path: Path) -> None:
+    """curve.csv's writer and reader are runs.CURVE: a row written reads back as its values (rounded as
+    declared), an empty optional cell as None, and a file without the newer columns still reads."""
+    from metawalker.report.analysis import read_curve
+    from metawalker.runs import CURVE_FIELDS, TestResult, curve_csv
+
+    rows = [
+        TestResult(
+            0, 20, 3.4241234567, 16, 0.55446123, None, 938.85, 10.24, "footsteps", 0.048983231, "flat", 0.04
+        ),
+        TestResult(1, 40, 6.8, 3, -0.2, 0.1234567, -12.5, 1.5, "fall", 0.047, "tiles:1:0", None),
+    ]
+    path = tmp_path / "curve.csv"
+    path.write_text(curve_csv(rows))
+    assert path.read_text().splitlines()[0] == ",".join(CURVE_FIELDS)
+    back = read_curve(path)
+    assert back[0]["learning_time_min"] == 3.424123 and back[0]["cost_of_transport"] is None
+    assert back[0]["epsilon"] == 0.04898323 and back[1]["positive_work_cot"] is None
+    assert back[1]["return"] == -12.5 and back[1]["terrain"] == "tiles:1:0" and back[1]["footsteps"] == 3
+    old = tmp_path / "old.csv"  # before test_time_s, terrain and positive_work_cot were written
+    old.write_text(
+        "test,learning_runs,learning_time_min,footsteps,hip_speed_mps,cost_of_transport,return,ended_by\n"
+        "0,20,3.4,16,0.55,0.1,900.0,footsteps\n"
+    )
+    (r,) = read_curve(old)
+    assert (r["test_time_s"], r["terrain"], r["positive_work_cot"], r["epsilon"]) == (None, "", None, None)

@@ -55,22 +55,64 @@ from metawalker.task.spec import (
     setting_docs,
 )
 
-CURVE_FIELDS = (
-    "test",
-    "learning_runs",
-    "learning_time_min",
-    "footsteps",
-    "hip_speed_mps",
-    "cost_of_transport",
-    "return",
-    "test_time_s",
-    "ended_by",
-    "epsilon",
-    "terrain",
-    "positive_work_cot",
+
+@dataclass(frozen=True)
+class CurveColumn:
+    """A column of ``curve.csv``: its name, type, the digits it is written with, and what a missing
+    value (empty in the file, or the whole column in an older file) reads as.
+
+    :param name: the header.
+    :param kind: ``int``, ``float`` or ``str``.
+    :param digits: decimals written (floats); ``None``: as is.
+    :param optional: may be empty (written for ``None``) or absent (older files): read as ``missing``.
+    :param missing: what an empty or absent optional value reads as.
+    """
+
+    name: str
+    kind: type
+    digits: int | None = None
+    optional: bool = False
+    missing: Any = None
+
+    def write(self, value: Any) -> Any:
+        """The value as written in the file."""
+        if value is None:
+            return ""
+        return round(value, self.digits) if self.digits is not None else value
+
+    def read(self, row: dict[str, str]) -> Any:
+        """The typed value of a row read with ``csv.DictReader``."""
+        text = row.get(self.name) if self.optional else row[self.name]
+        if text is None or (self.optional and text == ""):
+            return self.missing
+        return self.kind(text)
+
+
+CURVE = (
+    CurveColumn("test", int),
+    CurveColumn("learning_runs", int),
+    CurveColumn("learning_time_min", float, 6),
+    CurveColumn("footsteps", int),
+    CurveColumn("hip_speed_mps", float, 6),
+    CurveColumn("cost_of_transport", float, 6, optional=True),
+    CurveColumn("return", float, 6),
+    CurveColumn("test_time_s", float, 6, optional=True),
+    CurveColumn("ended_by", str),
+    CurveColumn("epsilon", float, 8, optional=True),
+    CurveColumn("terrain", str, optional=True, missing=""),
+    CurveColumn("positive_work_cot", float, 6, optional=True),
 )
-"""Columns of ``curve.csv``, one row per test run (``cost_of_transport`` from motor work
-``|tau omega|``, ``positive_work_cot`` from positive work only)."""
+"""The columns of ``curve.csv``, one row per test run (``cost_of_transport`` from motor work
+``|tau omega|``, ``positive_work_cot`` from positive work only): what writes the file and what
+reads it (``metawalker.report.analysis.read_curve``)."""
+CURVE_FIELDS = tuple(c.name for c in CURVE)
+"""The header of ``curve.csv``."""
+
+
+def read_curve_row(row: dict[str, str]) -> dict[str, Any]:
+    """A ``curve.csv`` row (``csv.DictReader``'s) as typed values by column name."""
+    return {c.name: c.read(row) for c in CURVE}
+
 
 RANDOMIZE = ("none", *(c for c in CONDITIONS if c != "nominal"))
 """What a learning session may randomise: nothing, one perturbation or the mix."""
@@ -285,21 +327,9 @@ class TestResult:
     positive_work_cot: float | None = None
 
     def row(self) -> dict[str, Any]:
-        """As a ``curve.csv`` row."""
-        return {
-            "test": self.test,
-            "learning_runs": self.learning_runs,
-            "learning_time_min": round(self.learning_time_min, 6),
-            "footsteps": self.footsteps,
-            "hip_speed_mps": round(self.hip_speed_mps, 6),
-            "cost_of_transport": "" if self.cost_of_transport is None else round(self.cost_of_transport, 6),
-            "return": round(self.ret, 6),
-            "test_time_s": round(self.test_time_s, 6),
-            "ended_by": self.ended_by,
-            "epsilon": round(self.epsilon, 8),
-            "terrain": self.terrain,
-            "positive_work_cot": "" if self.positive_work_cot is None else round(self.positive_work_cot, 6),
-        }
+        """As a ``curve.csv`` row (:data:`CURVE`)."""
+        values = {k: v for k, v in vars(self).items() if k != "ret"} | {"return": self.ret}
+        return {c.name: c.write(values[c.name]) for c in CURVE}
 
 
 @dataclass
@@ -714,8 +744,10 @@ def settings_markdown() -> str:
 
 
 __all__ = [
+    "CURVE",
     "PRESETS",
     "Continuation",
+    "CurveColumn",
     "LearnResult",
     "Preset",
     "RunConfig",
@@ -725,6 +757,7 @@ __all__ = [
     "learn",
     "make_episode",
     "make_walker",
+    "read_curve_row",
     "settings_markdown",
     "settings_reference",
 ]

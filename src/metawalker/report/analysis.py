@@ -40,6 +40,7 @@ from metawalker.report.stats import (
     two_way_bootstrap_interval,
     wilson_interval,
 )
+from metawalker.runs import read_curve_row
 from metawalker.task.spec import EpisodeSpec
 
 DEFAULT_MAX_FOOTSTEPS = EpisodeSpec.max_footsteps
@@ -85,37 +86,16 @@ class Run:
         return int(self.config.get("max_footsteps", DEFAULT_MAX_FOOTSTEPS))
 
 
-def _num(x: str) -> float | None:
-    if x == "" or x is None:
-        return None
-    return float(x)
-
-
 def read_curve(path: Path) -> list[dict[str, Any]]:
     """``curve.csv`` as a list of typed rows."""
     rows = []
     try:
         with open(path, newline="") as fh:
             for r in csv.DictReader(fh):
-                rows.append(_curve_row(r))
+                rows.append(read_curve_row(r))
     except (OSError, UnicodeDecodeError, KeyError, TypeError, ValueError, csv.Error) as exc:
         raise ValueError(f"{path}: not a readable learning curve ({type(exc).__name__}: {exc})") from None
     return rows
-
-
-def _curve_row(r: dict[str, Any]) -> dict[str, Any]:
-    return {
-        "learning_runs": int(r["learning_runs"]),
-        "learning_time_min": float(r["learning_time_min"]),
-        "footsteps": int(r["footsteps"]),
-        "hip_speed_mps": float(r["hip_speed_mps"]),
-        "cost_of_transport": _num(r["cost_of_transport"]),
-        "positive_work_cot": _num(r.get("positive_work_cot", "")),
-        "return": float(r["return"]),
-        "test_time_s": _num(r.get("test_time_s", "")),
-        "ended_by": r["ended_by"],
-        "terrain": r.get("terrain", ""),
-    }
 
 
 def load_run(folder: Path) -> Run:
