@@ -110,4 +110,3 @@ def test_unknown_work_measure_is_refused() -> None:
 
     with pytest.raises(ValueError, match="work_measure"):
         RunConfig(work_measure="electrical")
-
