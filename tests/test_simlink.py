@@ -229,3 +229,45 @@ def test_the_simulator_and_the_runtime_end_alike(learned_policy_file: Path, tmp_
     assert (link_end, link_step) == (sim_end, sim_step)
     ends[sim_end] = sim_step
     assert set(ends) == {Outcome.FOOTSTEPS, Outcome.FELL, Outcome.TIMED_OUT, Outcome.BLEW_UP}
+
+
+def test_the_link_ends_a_walk_where_the_floor_ends_as_the_simulator(tmp_path: Path) -> None:
+    """On a floor that ends, the simulator's episode ends with FLOOR_ENDED at a control step; the
+    on-board runtime on the robot link, and the C controller in its own process, end in the same
+    control step with the same footsteps and physics (the end bootstraps: learning goes on)."""
+    import shutil
+
+    from metawalker.robot.terrain import TileTerrain
+    from metawalker.runtime.cloop import CControllerProcess, build_robot_program, run_c_loop
+    from metawalker.sim.walker import Walker
+    from metawalker.task.episode import Episode
+    from metawalker.task.spec import TaskSpec
+
+    policy = load_policy(Path(__file__).parents[1] / "docs" / "policies" / "residual_robust_tiles1p5cm.npz")
+    spec = TaskSpec(max_footsteps=100, episode_timeout_s=30.0)
+
+    def walker() -> Walker:
+        return Walker(
+            terrain=TileTerrain(0.005, seed=2, extent_m=4.0), hip_torque_limit_nm=spec.torque_limit_nm
+        )
+
+    episode = Episode(walker(), spec)
+    sim = run_episode(episode, policy.greedy_controller())
+    assert sim.outcome is Outcome.FLOOR_ENDED and sim.footsteps >= 5
+    link = SimLink(walker())
+    ctl = OnboardController(policy)
+    report = run_loop(link, ctl, 30.0)
+    assert report.outcome == Outcome.FLOOR_ENDED.value and link.floor_ended
+    assert report.footsteps == sim.footsteps and ctl.control_steps == episode.walker.control_steps
+    assert link.walker.data.qpos.tobytes() == episode.walker.data.qpos.tobytes()
+    if shutil.which("cc") is None:
+        return
+    program = build_robot_program(policy, tmp_path / "c", learning=False)
+    c_link = SimLink(walker())
+    process = CControllerProcess(program, None)
+    try:
+        got = run_c_loop(c_link, process, 30.0, realtime=False)
+    finally:
+        process.close()
+    assert got.outcome == Outcome.FLOOR_ENDED.value and got.footsteps == sim.footsteps
+    assert c_link.walker.data.qpos.tobytes() == link.walker.data.qpos.tobytes()

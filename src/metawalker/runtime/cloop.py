@@ -38,7 +38,7 @@ import numpy as np
 from metawalker.io.policyfile import Policy
 from metawalker.robot.logic import Command, Readings
 from metawalker.robot.params import META
-from metawalker.runtime.link import RobotLink, WalkReport
+from metawalker.runtime.link import RobotLink, WalkReport, floor_ended
 from metawalker.task.spec import Outcome
 
 REQUEST = struct.Struct("=II14d")
@@ -48,7 +48,7 @@ REPLY = struct.Struct("=I5i6d")
 reward, motor work, compute (ns, wall), the time it was written (s, ``CLOCK_MONOTONIC``),
 compute (ns, the process's CPU time)."""
 
-OP_START_L, OP_START_R, OP_TICK, OP_FAULT, OP_SAVE, OP_QUIT = range(6)
+OP_START_L, OP_START_R, OP_TICK, OP_FAULT, OP_SAVE, OP_QUIT, OP_TICK_FLOOR_ENDED = range(7)
 
 OUTCOMES = {
     1: Outcome.FELL,
@@ -411,7 +411,8 @@ def _run(
         readings = link.read()
         x = readings.hip_x_m
         sent_at = clock()  # before the send: the process may answer before it returns
-        seq = process.send(OP_FAULT if link.fault is not None else OP_TICK, readings)
+        op = OP_FAULT if link.fault is not None else (OP_TICK_FLOOR_ENDED if floor_ended(link) else OP_TICK)
+        seq = process.send(op, readings)
         pending[seq] = (k, sent_at)
         deadline = t_start + (k + 1) * dt
         while seq in pending:

@@ -146,6 +146,12 @@ class LoopReport(WalkReport):
     max_tick_ms: float = 0.0
 
 
+def floor_ended(link: RobotLink) -> bool:
+    """Whether ``link`` says the floor ended (its optional ``floor_ended``; a robot's link without
+    one never does): the episode then ends at that control step, bootstrapped, as in the simulator."""
+    return bool(getattr(link, "floor_ended", False))
+
+
 def run_loop(
     link: RobotLink,
     controller: OnboardController,
@@ -161,7 +167,8 @@ def run_loop(
     Each tick: ``link.write(command)``, ``readings = link.read()``,
     ``command = controller.tick(readings)`` (its control tick every
     ``ticks_per_control`` ticks). An episode ends on a fall, a link fault
-    (``Outcome.BLEW_UP``: the last transition is discarded) or, with the
+    (``Outcome.BLEW_UP``: the last transition is discarded), the link's
+    ``floor_ended`` (``Outcome.FLOOR_ENDED``, at a control step) or, with the
     controller's episode limits, the footstep and time limits. Then, with
     ``restart_after_end`` (default: when the controller learns), the link
     restarts the robot in its initial condition and a new episode begins, as an
@@ -221,7 +228,7 @@ def run_loop(
         if link.fault is not None:
             command = controller.on_control_tick(readings, end=Outcome.BLEW_UP)
         else:
-            command = controller.tick(readings)
+            command = controller.tick(readings, Outcome.FLOOR_ENDED if floor_ended(link) else None)
         report.ticks = k + 1
         report.last_torque_nm = command.hip_torque_nm
         if realtime:
@@ -263,4 +270,4 @@ def run_loop(
     return report
 
 
-__all__ = ["LoopReport", "RobotLink", "WalkReport", "run_loop"]
+__all__ = ["LoopReport", "RobotLink", "WalkReport", "floor_ended", "run_loop"]

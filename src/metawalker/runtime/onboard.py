@@ -311,11 +311,12 @@ class OnboardController:
         self._end_control_step(readings, end)
         return self.command
 
-    def tick(self, readings: Readings) -> Command:
-        """:meth:`on_physics_tick`, and :meth:`on_control_tick` every ``ticks_per_control`` ticks."""
+    def tick(self, readings: Readings, end: Outcome | None = None) -> Command:
+        """:meth:`on_physics_tick`, and :meth:`on_control_tick` every ``ticks_per_control`` ticks, with
+        ``end`` (an end the robot cannot see, e.g. the link's ``Outcome.FLOOR_ENDED``) if that is now."""
         command = self.on_physics_tick(readings)
         if self._outcome is None and self._ticks == self.ticks_per_control:
-            command = self.on_control_tick(readings)
+            command = self.on_control_tick(readings, end)
         return command
 
     def _end_control_step(self, readings: Readings, end: Outcome | None) -> None:

@@ -41,7 +41,7 @@ from collections import deque
 import mujoco
 import numpy as np
 
-from metawalker.robot.ends import clock_jumped, ran_away
+from metawalker.robot.ends import FLOOR_END_MARGIN_M, clock_jumped, ran_away
 from metawalker.robot.logic import Command, Readings
 from metawalker.robot.sensing import JointTruth, Sensing, Sensor
 from metawalker.sim.walker import PAPER_INITIAL, InitialCondition, Walker
@@ -110,6 +110,8 @@ class SimLink:
         d = walker.data  # views into mjData, made once (an attribute access makes a new view)
         self._ctrl, self._eq, self._qvel, self._qpos = d.ctrl, d.eq_active, d.qvel, d.qpos
         self._q_z = walker.qpos_address("root_z")
+        self._q_x = walker.qpos_address("root_x")
+        self._floor_end = float(walker.floor_end_x_m)
         self._limit = float(walker.torque_limit_nm)
         self._step_args = (walker.model, d)
         self._ticks_per_control = walker.n_substeps  # a foot too deep is checked at their end
@@ -118,6 +120,10 @@ class SimLink:
         """Hardware ticks (physics steps) since the last :meth:`restart`."""
         self.fault: str | None = None
         """``"blew up"`` once the physics failed (non-finite or runaway state); ``None`` while healthy."""
+        self.floor_ended = False
+        """True once the hip came within ``FLOOR_END_MARGIN_M`` of a finite floor's end, checked at the
+        end of every control step of the walker's rate, as the rulebook checks it for the Walker: an
+        end the robot cannot see itself, which the loop hands its controller."""
         self._closed = False
         self.restart()
 
@@ -145,6 +151,7 @@ class SimLink:
         self._applied = _HOLD
         self.ticks = 0
         self.fault = None
+        self.floor_ended = False
         if self._sensor is not None:
             r = self.walker.readings()
             return self._noisy(self._sensor.reset(r, self._ankles(), 0 if self.initial.stance == "L" else 1))
@@ -175,12 +182,15 @@ class SimLink:
         mujoco.mj_step(*self._step_args)
         self.ticks += 1
         dt = self._dt
+        control_end = self.ticks % self._ticks_per_control == 0
         if (
             ran_away(self._qvel, self._qpos[self._q_z], self._max_speed)
             or clock_jumped(self._step_args[1].time, self.ticks * dt, 0.5 * dt)
-            or (self.ticks % self._ticks_per_control == 0 and self.walker.too_deep())
+            or (control_end and self.walker.too_deep())
         ):
             self.fault = "blew up"
+        elif control_end and self._qpos[self._q_x] >= self._floor_end - FLOOR_END_MARGIN_M:
+            self.floor_ended = True
 
     def read(self) -> Readings:
         """What the hardware reads now (:meth:`Walker.readings`), sensed as :attr:`sensing` says, with

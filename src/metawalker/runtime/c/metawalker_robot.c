@@ -16,6 +16,8 @@
  *   op 3       end the control step as a fault (mw_control_tick_end, MW_END_BLEW_UP)
  *   op 4       write what was learned to STATE_OUT (mw_save_state; learning exports)
  *   op 5       quit
+ *   op 6       one hardware tick after which the floor ended (the link says so): at a control
+ *              step, its end is MW_END_FLOOR_ENDED (mw_control_tick_end)
  * Reply, 72 bytes: uint32 sequence number, int32 knee latch L, R, int32 outcome (MW_END_*),
  * int32 1 when a control step ended, int32 footsteps, then doubles: the motor torque (N m),
  * the last control step's reward, the motor work since the start (J), the controller's own
@@ -108,6 +110,12 @@ int main(int argc, char **argv)
             cmd = mw_tick(&c, &r);
         } else if (op == 3) {
             cmd = mw_control_tick_end(&c, &r, MW_END_BLEW_UP);
+        } else if (op == 6) {
+            /* A tick after which the floor ended (the link says so): at a control step, that end. */
+            cmd = mw_physics_tick(&c, &r);
+            if (!c.stopped && c.ticks == MW_TICKS_PER_CONTROL) {
+                cmd = mw_control_tick_end(&c, &r, MW_END_FLOOR_ENDED);
+            }
         } else if (op == 4) {
 #if MW_LEARNING
             FILE *f = state_out != NULL ? fopen(state_out, "wb") : NULL;
@@ -127,7 +135,7 @@ int main(int argc, char **argv)
         reward = c.reward;
 #endif
         /* A control step ended: the tick count was reset, or the episode ended. */
-        ints[3] = !was_stopped && op >= 2 && op <= 3 && (c.ticks == 0 || c.stopped);
+        ints[3] = !was_stopped && (op == 2 || op == 3 || op == 6) && (c.ticks == 0 || c.stopped);
         work = c.ks[MW_KS_WORK];
         ints[0] = cmd.knee_latch_l;
         ints[1] = cmd.knee_latch_r;
