@@ -150,11 +150,13 @@ def _learning_settings(policy: Policy, seed: int | None) -> list[tuple[str, str,
     measure = "motor" if scheme.per_joule == 0.0 else scheme.work_measure
     stream = agent_rng(int(config["seed"]) if seed is None else int(seed)).bit_generator.state["state"]
     meta = policy.metadata
+    capacity = params.trace_capacity(policy.coder.n_tilings)
     return [
+        ("MW_TRACE_CAPACITY", str(capacity), "largest eligibility trace"),
         (
-            "MW_TRACE_CAPACITY",
-            str(params.trace_capacity(policy.coder.n_tilings)),
-            "largest eligibility trace",
+            "MW_SLOT_MAP_SIZE",
+            str(1 << (2 * capacity - 1).bit_length()),
+            "the trace's slot map: a power of two, at least twice the trace",
         ),
         ("MW_ALPHA", _hex(params.alpha), "learning rate"),
         ("MW_GAMMA", _hex(params.gamma), "discount per control step"),

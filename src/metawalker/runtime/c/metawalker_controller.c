@@ -365,8 +365,35 @@ double mw_epsilon_at(double learning_time_s)
 }
 
 /* ------------------------------------------------------------------ Watkins' Q(lambda) */
-/* The trace slot of every weight, -1 when it has none (qlambda's slot_of). */
-static int32_t mw_slot_of[MW_TABLE_SIZE];
+/* The trace slot of a weight (qlambda's slot_of) in a small open-addressing map instead of an
+ * array over the whole table: the map (a few KiB) stays in the cache, where a table-sized array
+ * cost a cache miss for every traced weight at every control tick. */
+static uint32_t mw_map_home(uint32_t f)
+{
+    return (uint32_t)((f * UINT32_C(2654435761)) & (uint32_t)(MW_SLOT_MAP_SIZE - 1));
+}
+
+static int32_t mw_slot_find(const mw_learner *l, uint32_t f)
+{
+    uint32_t i = mw_map_home(f);
+    while (l->map_key[i] != 0) {
+        if (l->map_key[i] == f + 1) {
+            return l->map_slot[i];
+        }
+        i = (i + 1) & (uint32_t)(MW_SLOT_MAP_SIZE - 1);
+    }
+    return -1;
+}
+
+static void mw_slot_put(mw_learner *l, uint32_t f, int32_t slot)
+{
+    uint32_t i = mw_map_home(f);
+    while (l->map_key[i] != 0 && l->map_key[i] != f + 1) {
+        i = (i + 1) & (uint32_t)(MW_SLOT_MAP_SIZE - 1);
+    }
+    l->map_key[i] = f + 1;
+    l->map_slot[i] = slot;
+}
 
 static void mw_q_all(mw_controller *c)
 {
@@ -411,10 +438,7 @@ static int mw_choose(mw_controller *c, double epsilon)
 
 static void mw_clear_trace(mw_learner *l)
 {
-    int k;
-    for (k = 0; k < l->n_trace; ++k) {
-        mw_slot_of[l->trace_idx[k]] = -1;
-    }
+    memset(l->map_key, 0, sizeof l->map_key);
     l->n_trace = 0;
 }
 
@@ -430,13 +454,13 @@ static void mw_update(mw_controller *c, double target)
     delta = target - s / MW_N_TILINGS;
     for (t = 0; t < MW_N_TILINGS; ++t) {
         uint32_t f = c->sa[t];
-        int32_t slot = mw_slot_of[f];
+        int32_t slot = mw_slot_find(l, f);
         if (slot >= 0) {
             l->trace_e[slot] = 1.0;
         } else {
             l->trace_idx[n] = f;
             l->trace_e[n] = 1.0;
-            mw_slot_of[f] = n;
+            mw_slot_put(l, f, n);
             n += 1;
         }
     }
@@ -451,16 +475,15 @@ static void mw_decay_trace(mw_learner *l)
 {
     const double decay = MW_GAMMA * MW_LAMBDA;
     int k, j = 0;
+    memset(l->map_key, 0, sizeof l->map_key); /* refilled with the traces that stay */
     for (k = 0; k < l->n_trace; ++k) {
         double e = l->trace_e[k] * decay;
         uint32_t f = l->trace_idx[k];
         if (e >= MW_TRACE_THRESHOLD) {
             l->trace_idx[j] = f;
             l->trace_e[j] = e;
-            mw_slot_of[f] = j;
+            mw_slot_put(l, f, j);
             j += 1;
-        } else {
-            mw_slot_of[f] = -1;
         }
     }
     l->n_trace = j;
@@ -502,11 +525,7 @@ static void mw_learn_step(mw_controller *c, double reward, int mode, double epsi
 void mw_init(mw_controller *c)
 {
     mw_learner *l = &c->learn;
-    uint32_t i;
-    memset(c, 0, sizeof *c);
-    for (i = 0; i < MW_TABLE_SIZE; ++i) {
-        mw_slot_of[i] = -1;
-    }
+    memset(c, 0, sizeof *c); /* an empty trace and slot map */
     l->rng.state_hi = MW_RNG_STATE_HI;
     l->rng.state_lo = MW_RNG_STATE_LO;
     l->rng.inc_hi = MW_RNG_INC_HI;

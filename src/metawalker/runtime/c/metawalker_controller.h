@@ -102,6 +102,8 @@ typedef struct {
     int n_trace;                           /* entries of the eligibility trace */
     uint32_t trace_idx[MW_TRACE_CAPACITY]; /* traced weights */
     double trace_e[MW_TRACE_CAPACITY];     /* their traces */
+    uint32_t map_key[MW_SLOT_MAP_SIZE];    /* the slot map: a traced weight's index + 1, 0 empty */
+    int32_t map_slot[MW_SLOT_MAP_SIZE];    /* its slot in the trace */
 } mw_learner;
 #endif
 
