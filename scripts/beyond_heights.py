@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from metawalker.control.gains import parse_pd_gains
 from metawalker.control.pd import PDController, PDGains
 from metawalker.experiments.config import MAX_EVAL_FLOORS
 from metawalker.experiments.tasks import evaluate_on_floors
@@ -144,9 +145,9 @@ def main() -> None:
     )
     args = parser.parse_args()
     try:
-        variants = [PDGains(*(float(x) for x in text.split(","))) for text in args.pd]
-    except (TypeError, ValueError):
-        parser.error(f"--pd takes KP,KD,REF (three numbers), got {args.pd}")
+        variants = [parse_pd_gains(text) for text in args.pd]
+    except ValueError as exc:
+        parser.error(f"--pd {exc}")
     if not 1 <= args.floors <= MAX_EVAL_FLOORS:
         parser.error(f"--floors must be in [1, {MAX_EVAL_FLOORS}], got {args.floors}")
     if any(not 0 < h <= 5 for h in args.heights):

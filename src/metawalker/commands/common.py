@@ -365,21 +365,13 @@ def check_save_path(name: str, path: Path, force: bool) -> None:
 
 
 def pd_gains_type(text: str) -> Any:
-    """An argparse type: Meta's PD gains as KP,KD,REF."""
-    from metawalker.control.gains import RESIDUAL_RANGES, PDGains
+    """An argparse type: Meta's PD gains as KP,KD,REF (``control.gains.parse_pd_gains``)."""
+    from metawalker.control.gains import parse_pd_gains
 
     try:
-        values = [float(x) for x in text.split(",")]
-    except ValueError:
-        values = []
-    if len(values) != 3:
-        raise argparse.ArgumentTypeError(f"--pd-gains takes KP,KD,REF (three numbers), got {text!r}")
-    for value, (low, high, unit) in zip(values, RESIDUAL_RANGES.values(), strict=True):
-        if not (math.isfinite(value) and low <= value <= high):
-            raise argparse.ArgumentTypeError(
-                f"--pd-gains {text}: {value:g} is outside [{low:g}, {high:g}] {unit}"
-            )
-    return PDGains(*values)
+        return parse_pd_gains(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"--pd-gains {exc}") from None
 
 
 def add_sensing(p: argparse.ArgumentParser) -> None:

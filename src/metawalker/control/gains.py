@@ -10,6 +10,7 @@ on-board runtime use these without the simulator.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -66,6 +67,21 @@ RESIDUAL_RANGES: dict[str, tuple[float, float, str]] = {
 }
 """The allowed ranges of the residual's PD settings (low, high, unit); ``residual_pd_nm`` is
 in [0, the torque limit]."""
+
+
+def parse_pd_gains(text: str) -> PDGains:
+    """Meta's PD gains from ``"KP,KD,REF"`` (N m/rad, N m s/rad, rad), each within :data:`RESIDUAL_RANGES`;
+    ``ValueError`` naming what is wrong."""
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 3:
+        raise ValueError(f"takes KP,KD,REF (three numbers), got {text!r}")
+    for value, (low, high, unit) in zip(values, RESIDUAL_RANGES.values(), strict=True):
+        if not (math.isfinite(value) and low <= value <= high):
+            raise ValueError(f"{text}: {value:g} is outside [{low:g}, {high:g}] {unit}")
+    return PDGains(*values)
 
 
 def residual_offsets(n_actions: int, range_nm: float) -> np.ndarray:
