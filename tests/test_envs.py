@@ -241,3 +241,69 @@ def test_v1_ids_are_todays_model_and_v0_is_refused_as_deprecated() -> None:
     env = gym.make(ENV_ID).unwrapped
     assert env.walker.physics.physics_dt_s == 0.0005 and env.task.work_measure == "positive"
     assert "1 ms steps" not in MetaEnv.__doc__ and "## Version History" in MetaEnv.__doc__
+
+
+OTHER_VALUES = {
+    "control_hz": 50.0,
+    "physics_dt_s": 0.00025,
+    "max_footsteps": 8,
+    "episode_timeout_s": 5.0,
+    "torque_limit_nm": 6.0,
+    "knee_release_delay_s": 0.05,
+    "min_step_length_m": 0.2,
+    "problem": "cot",
+    "terrain": "tiles:1:0",
+    "walk_footstep_reward": 5.0,
+    "work_measure": "motor",
+}
+"""A valid value other than the default for every task setting (a new setting needs one here)."""
+ENV_ONLY = {"observation", "reset_noise_scale", "n_discrete", "render_mode"}
+
+
+def test_the_env_takes_exactly_the_task_settings_with_their_declared_defaults() -> None:
+    """Walk ``TaskSpec``'s settings against the environment: each is a keyword argument of
+    ``MetaEnv`` (its signature, ``help()``) with the declared default, reaches the env's task when
+    given, also through ``gymnasium.make``; no other argument is taken."""
+    import inspect
+    import pydoc
+    import re
+
+    from metawalker.task.spec import TaskSpec, setting_docs
+
+    settings = setting_docs(TaskSpec)
+    params = inspect.signature(MetaEnv).parameters
+    assert set(params) == set(settings) | ENV_ONLY
+    assert all(p.kind is p.KEYWORD_ONLY for p in params.values())
+    assert set(OTHER_VALUES) == set(settings), "give each task setting a non-default value here"
+    helped = pydoc.plain(pydoc.render_doc(MetaEnv))
+    for name, d in settings.items():
+        assert params[name].default == d["default"], name
+        assert re.search(rf"\b{name}: [^=]+ = {re.escape(repr(d['default']))}", helped), name
+        assert OTHER_VALUES[name] != d["default"], name
+        assert getattr(MetaEnv(**{name: OTHER_VALUES[name]}).task, name) == OTHER_VALUES[name], name
+    assert MetaEnv().task == TaskSpec()
+    assert gym.make(ENV_ID, **OTHER_VALUES).unwrapped.task == TaskSpec(**OTHER_VALUES)
+    discrete = gym.make(DISCRETE_ENV_ID, problem="speed", terrain="tiles:1:0").unwrapped
+    assert discrete.task == TaskSpec(problem="speed", terrain="tiles:1:0") and discrete.action_space.n == 60
+    with pytest.raises(TypeError) as refused:
+        MetaEnv(max_footstep=3, seed=0)
+    message = str(refused.value)
+    assert "\n" not in message and "'max_footstep'" in message and "'seed'" in message
+    assert all(name in message for name in params)
+
+
+def test_the_docstring_tables_every_argument_from_its_declaration() -> None:
+    """``MetaEnv``'s table of arguments has one row per task setting, with the default, unit and
+    doc of its declaration, and one per argument of the environment's own."""
+    import re
+
+    from metawalker.task.spec import TaskSpec, setting_docs
+
+    rows = re.findall(r"^\s*\| ``(\w+)`` \| ``(.*?)`` \| (.*?) \| (.*) \|$", MetaEnv.__doc__, flags=re.M)
+    table = {name: (default, unit, doc) for name, default, unit, doc in rows}
+    assert len(rows) == len(table)
+    assert set(table) == set(setting_docs(TaskSpec)) | ENV_ONLY
+    for name, d in setting_docs(TaskSpec).items():
+        default, unit, doc = table[name]
+        assert default == repr(d["default"]) and unit == (d["unit"] or "-"), name
+        assert doc.replace("\\|", "|").startswith(d["doc"]), name

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import inspect
+import re
+import typing
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -14,7 +17,7 @@ from metawalker.robot.terrain import Terrain, TileTerrain, parse_terrain
 from metawalker.sim.walker import PAPER_INITIAL, InitialCondition, Walker
 from metawalker.task.episode import Episode
 from metawalker.task.rewards import REWARD_PARTS
-from metawalker.task.spec import Outcome, TaskSpec
+from metawalker.task.spec import Outcome, TaskSpec, setting_docs
 
 FULL_OBSERVATION = (
     ("body_angle", "rad"),
@@ -39,7 +42,16 @@ FULL_OBSERVATION = (
 )
 SYMMETRIC_OBSERVATION = tuple((name, unit) for name, unit, _ in STATE_LAYOUT)
 """The symmetric observation: the learner's state, in the robot logic's one layout."""
-_T = TaskSpec  # the task's settings and their defaults, declared once there
+TASK_SETTINGS = setting_docs(TaskSpec)
+"""The task's settings (:func:`~metawalker.task.spec.setting_docs` of ``TaskSpec``): the
+environment's keyword arguments besides its own, with their defaults, units and docs."""
+ENV_ARGUMENTS = {
+    "observation": ("", '``"full"`` (19 numbers) or ``"symmetric"`` (the paper\'s 6)'),
+    "reset_noise_scale": ("rad, rad/s", "uniform noise on the initial condition"),
+    "n_discrete": ("", "``Discrete(n)`` torques instead of the ``Box``"),
+    "render_mode": ("", '``"rgb_array"``: stick-figure frames (320 x 480 x 3)'),
+}
+"""The environment's own arguments, not task settings: ``{name: (unit, doc)}``."""
 
 
 class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -147,27 +159,14 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
     ``gymnasium.make("metawalker/Meta-v1", problem="cot", terrain="tiles:1",
     control_hz=25.0, observation="symmetric")``
 
-    The task's settings are those of :class:`metawalker.task.TaskSpec`, under
-    the same names and with the same defaults as the learner's ``RunConfig``
-    and the command line:
+    Every argument is a keyword. The task's settings are those of
+    :class:`metawalker.task.TaskSpec` (``docs/settings.md``), under the same
+    names and with the same defaults as the learner's ``RunConfig`` and the
+    command line; ``observation``, ``reset_noise_scale``, ``n_discrete`` and
+    ``render_mode`` are the environment's own. This table is generated from
+    their declarations:
 
-    | argument | default | meaning |
-    |----------|---------|---------|
-    | ``problem`` | ``"walk"`` | reward scheme: walk, cot, speed, speed_cot |
-    | ``terrain`` | ``"flat"`` | ``flat``, ``tiles:H_CM[:SEED]``, ``ramp:DEG[:START_M]``, or a Terrain |
-    | ``control_hz`` | 25.0 | control rate (Hz); its period must be a whole number of physics steps |
-    | ``physics_dt_s`` | 0.0005 | physics step (s) |
-    | ``max_footsteps`` | 16 | terminate after this many footsteps |
-    | ``episode_timeout_s`` | 20.0 | truncate after this simulated time (s) |
-    | ``torque_limit_nm`` | 8.0 | the action bounds and the motor limit (N m) |
-    | ``walk_footstep_reward`` | 10.0 | reward per footstep of the walk problem |
-    | ``work_measure`` | ``"positive"`` | what the per-joule reward charges: motor, positive, decision |
-    | ``knee_release_delay_s`` | 0.0 | robot logic: heel strike to the swing knee's release (s) |
-    | ``min_step_length_m`` | 0.1 | robot logic: shortest step a heel strike needs (m) |
-    | ``observation`` | ``"full"`` | ``"full"`` (19 numbers) or ``"symmetric"`` (the paper's 6) |
-    | ``reset_noise_scale`` | 0.0 | noise on the initial condition (rad, rad/s) |
-    | ``n_discrete`` | ``None`` | ``Discrete(n)`` torques instead of the ``Box`` |
-    | ``render_mode`` | ``None`` | ``"rgb_array"``: stick-figure frames (320 x 480 x 3) |
+    {arguments}
 
     ## Info
 
@@ -198,57 +197,49 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def __init__(
         self,
-        problem: str = _T.problem,
-        terrain: str | Terrain = _T.terrain,
-        control_hz: float = _T.control_hz,
-        physics_dt_s: float = _T.physics_dt_s,
-        max_footsteps: int = _T.max_footsteps,
-        episode_timeout_s: float = _T.episode_timeout_s,
-        torque_limit_nm: float = _T.torque_limit_nm,
-        walk_footstep_reward: float = _T.walk_footstep_reward,
-        work_measure: str = _T.work_measure,
-        knee_release_delay_s: float = _T.knee_release_delay_s,
-        min_step_length_m: float = _T.min_step_length_m,
+        *,
+        terrain: str | Terrain = TaskSpec.terrain,
         observation: str = "full",
         reset_noise_scale: float = 0.0,
         n_discrete: int | None = None,
         render_mode: str | None = None,
+        **task: Any,
     ) -> None:
+        """Meta on ``terrain`` (a spec string or a :class:`~metawalker.robot.terrain.Terrain`) under
+        the task settings ``task`` (:data:`TASK_SETTINGS`; the class docstring's table).
+
+        An argument that is neither raises ``TypeError``; a bad value, ``ValueError``.
+        """
+        unknown = [name for name in task if name not in TASK_SETTINGS]
+        if unknown:
+            raise TypeError(
+                f"MetaEnv() got unexpected keyword argument(s) {', '.join(map(repr, unknown))}; "
+                f"it takes {', '.join(inspect.signature(MetaEnv).parameters)}"
+            )
         floor = parse_terrain(terrain) if isinstance(terrain, str) else terrain
-        self.task = TaskSpec(
-            problem=problem,
-            terrain=floor.spec(),
-            control_hz=control_hz,
-            physics_dt_s=physics_dt_s,
-            max_footsteps=max_footsteps,
-            episode_timeout_s=episode_timeout_s,
-            torque_limit_nm=torque_limit_nm,
-            walk_footstep_reward=walk_footstep_reward,
-            work_measure=work_measure,
-            knee_release_delay_s=knee_release_delay_s,
-            min_step_length_m=min_step_length_m,
-        )
+        self.task = TaskSpec(**task, terrain=floor.spec())
         if observation not in ("full", "symmetric"):
             raise ValueError(f"observation must be 'full' or 'symmetric', got {observation!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if not (np.isfinite(reset_noise_scale) and 0 <= reset_noise_scale <= 0.2):
             raise ValueError(f"reset_noise_scale must be in [0, 0.2] rad (rad/s), got {reset_noise_scale}")
-        self.problem = problem
+        self.problem = self.task.problem
         self.symmetric = observation == "symmetric"
         self.reset_noise_scale = reset_noise_scale
         self.render_mode = render_mode
         self.walker = Walker(
             terrain=floor,
-            control_hz=control_hz,
-            physics=SimOptions(physics_dt_s=physics_dt_s),
-            hip_torque_limit_nm=torque_limit_nm,
+            control_hz=self.task.control_hz,
+            physics=SimOptions(physics_dt_s=self.task.physics_dt_s),
+            hip_torque_limit_nm=self.task.torque_limit_nm,
             gait=self.task.gait(),
         )
         self.episode = Episode(self.walker, self.task, self.task.scheme())
         self.scheme = self.episode.scheme
-        self.metadata = dict(self.metadata, render_fps=control_hz)
+        self.metadata = dict(self.metadata, render_fps=self.task.control_hz)
         self.torques: np.ndarray | None = None
+        torque_limit_nm = self.task.torque_limit_nm
         if n_discrete is None:
             self.action_space = spaces.Box(-torque_limit_nm, torque_limit_nm, shape=(1,), dtype=np.float32)
         else:
@@ -381,3 +372,44 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
         for name, value in self._last_parts.items():
             info[f"reward_{name}"] = value
         return info
+
+
+def _signature() -> inspect.Signature:
+    """``MetaEnv.__init__``'s signature as callers see it: ``self``, the task settings in their
+    declaration order (``terrain`` with its ``Terrain`` too), then the environment's own."""
+    params = list(inspect.signature(MetaEnv.__init__, eval_str=True).parameters.values())
+    own = {p.name: p for p in params}
+    hints = typing.get_type_hints(TaskSpec)
+    settings = [
+        own.get(name)
+        or inspect.Parameter(
+            name, inspect.Parameter.KEYWORD_ONLY, default=d["default"], annotation=hints[name]
+        )
+        for name, d in TASK_SETTINGS.items()
+    ]
+    env_only = [p for p in params[1:] if p.name not in TASK_SETTINGS and p.kind is not p.VAR_KEYWORD]
+    return inspect.Signature([params[0], *settings, *env_only], return_annotation=None)
+
+
+def _arguments_table(signature: inspect.Signature) -> list[str]:
+    """The docstring's table of arguments: name, default, unit and doc of each, in signature order."""
+    rows = ["| argument | default | unit | meaning |", "|----------|---------|------|---------|"]
+    for name, p in list(signature.parameters.items())[1:]:
+        if name in TASK_SETTINGS:
+            d = TASK_SETTINGS[name]
+            unit, doc = d["unit"], d["doc"] + (", or a ``Terrain``" if name == "terrain" else "")
+        else:
+            unit, doc = ENV_ARGUMENTS[name]
+        doc = doc.replace("|", "\\|")
+        rows.append(f"| ``{name}`` | ``{p.default!r}`` | {unit or '-'} | {doc} |")
+    return rows
+
+
+MetaEnv.__init__.__signature__ = _signature()  # type: ignore[attr-defined]
+if MetaEnv.__doc__:  # None under python -OO
+    MetaEnv.__doc__ = re.sub(
+        r"^( *)\{arguments\}$",
+        lambda m: "\n".join(m.group(1) + row for row in _arguments_table(MetaEnv.__init__.__signature__)),
+        MetaEnv.__doc__,
+        flags=re.M,
+    )
