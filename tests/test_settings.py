@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import inspect
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from metawalker.cli import build_parser, main
-from metawalker.commands.common import GAIT, LEARN_SETTINGS
+from metawalker.commands.common import spec_values, task_setting_names
 from metawalker.configtools import FieldError
 from metawalker.control.pd import PDController
 from metawalker.envs.meta import MetaEnv
@@ -32,7 +34,7 @@ from metawalker.runs import RunConfig, make_episode, make_walker
 from metawalker.runtime import OnboardController
 from metawalker.runtime.cexport import export_c
 from metawalker.task.episode import Episode, run_episode
-from metawalker.task.spec import GAIT_SETTINGS, EpisodeSpec, TaskSpec, setting_docs
+from metawalker.task.spec import EpisodeSpec, TaskSpec, setting_docs
 from recorded_walks import fresh_policy
 
 SETTINGS = setting_docs(TaskSpec)
@@ -65,14 +67,50 @@ def test_the_environment_takes_every_setting_under_its_name_and_default() -> Non
     assert env.task == TaskSpec(max_footsteps=3, episode_timeout_s=4.0, torque_limit_nm=6.0)
 
 
-def test_learn_has_an_option_for_every_setting_with_its_unit_and_default() -> None:
-    assert set(LEARN_SETTINGS) == set(SETTINGS)
-    learn = build_parser()._subparsers._group_actions[0].choices["learn"]
-    by_dest = {a.dest: a for a in learn._actions}
+def _commands(
+    parser: argparse.ArgumentParser, prefix: str = ""
+) -> Iterator[tuple[str, argparse.ArgumentParser]]:
+    """Every command of the parser, nested ones (``analyze gait``) too, with its name."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield f"{prefix}{name}", sub
+                yield from _commands(sub, f"{prefix}{name} ")
+
+
+NOT_THE_SETTING = {("analyze footfall", "terrain")}
+"""Options named after a task setting that are not it: ``analyze footfall --terrain`` is the kind
+of its evaluation floors (flat or tiles, default tiles:1); the task it runs keeps the flat floor."""
+
+
+def test_every_option_of_a_setting_is_built_from_its_declaration() -> None:
+    """Walk the settings against the command line: an option that takes a task setting, in any
+    command, has the setting's name, its doc and declared default in the help, and leaves the
+    value to the declaration (its default is ``None``); learn has one for every setting."""
+    seen = set()
+    for command, parser in _commands(build_parser()):
+        for action in parser._actions:
+            names = {o.lstrip("-").replace("-", "_") for o in action.option_strings} | {action.dest}
+            for name in sorted(names & set(SETTINGS)):
+                if (command, name) in NOT_THE_SETTING:
+                    continue
+                seen.add((command, name))
+                d = SETTINGS[name]
+                assert action.dest == name, (command, name)
+                assert "--" + name.replace("_", "-") in action.option_strings, (command, name)
+                assert action.default is None, (command, name)
+                assert d["doc"] in action.help and f"{d['default']})" in action.help, (command, name)
+    assert NOT_THE_SETTING.isdisjoint(seen)
+    assert {name for command, name in seen if command == "learn"} == set(SETTINGS)
+    assert ("bench", "control_hz") in seen
+
+
+def test_learn_takes_every_setting_under_its_name() -> None:
+    assert task_setting_names() == tuple(SETTINGS)
+    parser = build_parser()
     for name, d in SETTINGS.items():
-        action = by_dest[name]
-        assert "--" + name.replace("_", "-") in action.option_strings
-        assert str(d["default"]) in action.help and d["doc"] in action.help
+        args = parser.parse_args(["learn", "--" + name.replace("_", "-"), str(d["default"])])
+        assert spec_values(args, task_setting_names()) == {name: d["default"]}, name
 
 
 @pytest.mark.parametrize(
@@ -153,10 +191,6 @@ def test_learn_takes_the_knee_release_delay_from_the_command_line(capsys: pytest
 
 
 # --------------------------------------------------------------------------- minimum step length
-def test_the_cli_names_every_robot_logic_setting() -> None:
-    assert tuple(GAIT_SETTINGS) == GAIT
-
-
 def test_the_minimum_step_is_a_run_setting_that_keeps_the_papers_run_ids() -> None:
     assert "min_step_length_m" not in RunConfig().to_dict()
     short = RunConfig(min_step_length_m=0.05)

@@ -9,12 +9,12 @@ from typing import Any
 
 from metawalker.commands.common import (
     CONTROLLERS_HELP,
-    GAIT,
     Parser,
     UsageError,
     controller_from_name,
     emit,
     finite,
+    gait_setting_names,
     int_at_least,
     seed_type,
     spec_options,
@@ -22,8 +22,16 @@ from metawalker.commands.common import (
     terrain_type,
 )
 
-ANALYZE_SETTINGS = ("terrain", "control_hz", "physics_dt_s", "torque_limit_nm", *GAIT)
-FOOTFALL_SETTINGS = ("control_hz", "physics_dt_s", "torque_limit_nm", *GAIT)
+
+def analyze_settings() -> tuple[str, ...]:
+    """The task settings ``analyze gait`` takes: the floor, the rates, the torque limit, the robot logic."""
+    return ("terrain", *footfall_settings())
+
+
+def footfall_settings() -> tuple[str, ...]:
+    """The task settings ``analyze footfall`` takes (its floors are its own ``--terrain``)."""
+    return ("control_hz", "physics_dt_s", "torque_limit_nm", *gait_setting_names())
+
 
 GSN_AGREEMENT = 0.1
 """The gait sensitivity norm is reported as reliable when the values at the default floor
@@ -37,7 +45,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     from metawalker.task.spec import TaskSpec
 
     controller, settings = controller_from_name(args.controller)
-    values = settings | spec_values(args, ANALYZE_SETTINGS)
+    values = settings | spec_values(args, analyze_settings())
     rate = getattr(controller, "rate_hz", None) if getattr(controller, "inner_pd", None) else None
     physics_dt = values.get("physics_dt_s", TaskSpec.physics_dt_s)
     if isinstance(controller, PDController) and rate is not None and round(1 / (rate * physics_dt)) < 1:
@@ -215,7 +223,7 @@ def cmd_footfall(args: argparse.Namespace) -> int:
     from metawalker.task.spec import TaskSpec
 
     controller, settings = controller_from_name(args.controller)
-    values = settings | spec_values(args, FOOTFALL_SETTINGS)
+    values = settings | spec_values(args, footfall_settings())
     floor = args.terrain
     if not isinstance(floor, TileTerrain | FlatTerrain):
         raise UsageError(
@@ -273,7 +281,7 @@ def register_analyze(sub: Any) -> None:
     an_sub = an.add_subparsers(dest="analysis", required=True, parser_class=Parser, metavar="WHAT")
     g = an_sub.add_parser("gait", help="the controller's period-one gait on the step-to-step map")
     g.add_argument("--controller", default="pd", help=CONTROLLERS_HELP)
-    spec_options(g, ANALYZE_SETTINGS, "the policy's, else ")
+    spec_options(g, analyze_settings(), "the policy's, else ")
     g.add_argument(
         "--kicks",
         type=_kick_count,
@@ -305,6 +313,6 @@ def register_analyze(sub: Any) -> None:
         default=1000,
         help="seed of the evaluation floors (default: 1000, the report's)",
     )
-    spec_options(ff, FOOTFALL_SETTINGS, "the policy's, else ")
+    spec_options(ff, footfall_settings(), "the policy's, else ")
     ff.add_argument("--json", action="store_true", help="print one JSON object")
     ff.set_defaults(func=cmd_footfall)

@@ -137,11 +137,17 @@ def json_default(obj: Any) -> Any:
 
 
 # --------------------------------------------------------------------------- settings
-def spec_options(parser: argparse.ArgumentParser, names: Sequence[str], default_from: str) -> None:
+def spec_options(
+    parser: argparse.ArgumentParser,
+    names: Sequence[str],
+    default_from: str,
+    kinds: dict[str, Callable[[str], Any]] | None = None,
+) -> None:
     """Options for task settings, derived from their declaration in :class:`metawalker.task.TaskSpec`.
 
     ``--control-hz`` for ``control_hz`` and so on; every default is ``None``
     (meaning: ``default_from``, else the declared default, shown in the help).
+    ``kinds`` replaces the derived argparse type of a setting (a command's narrower range).
     """
     from metawalker.task.rewards import PROBLEMS, WORK_MEASURES
     from metawalker.task.spec import TaskSpec, setting_docs
@@ -160,7 +166,7 @@ def spec_options(parser: argparse.ArgumentParser, names: Sequence[str], default_
         parser.add_argument(
             *flags,
             dest=name,
-            type=kind,
+            type=(kinds or {}).get(name, kind),
             default=None,
             help=f"{d['doc']}{unit} (default: {default_from}{d['default']})",
             **extra,
@@ -181,22 +187,18 @@ def spec_values(args: argparse.Namespace, names: Sequence[str]) -> dict[str, Any
     return out
 
 
-GAIT = ("knee_release_delay_s", "min_step_length_m")
-"""The robot-logic run settings (``metawalker.task.spec.GAIT_SETTINGS``; the CLI imports the
-task layer lazily, a test checks the two agree)."""
-SIMULATE_SETTINGS = ("terrain", "control_hz", "physics_dt_s", "max_footsteps", *GAIT)
-LEARN_SETTINGS = (
-    "problem",
-    "terrain",
-    "control_hz",
-    "physics_dt_s",
-    "max_footsteps",
-    "episode_timeout_s",
-    "torque_limit_nm",
-    "walk_footstep_reward",
-    "work_measure",
-    *GAIT,
-)
+def task_setting_names() -> tuple[str, ...]:
+    """Every task setting's name, in the order :class:`metawalker.task.TaskSpec` declares them."""
+    from metawalker.task.spec import TaskSpec, setting_docs
+
+    return tuple(setting_docs(TaskSpec))
+
+
+def gait_setting_names() -> tuple[str, ...]:
+    """The robot-logic task settings' names (:data:`metawalker.task.spec.GAIT_SETTINGS`)."""
+    from metawalker.task.spec import GAIT_SETTINGS
+
+    return tuple(GAIT_SETTINGS)
 
 
 CONTROLLERS_HELP = (

@@ -7,7 +7,6 @@ from pathlib import Path
 from typing import Any
 
 from metawalker.commands.common import (
-    LEARN_SETTINGS,
     UsageError,
     check_rates,
     emit,
@@ -16,6 +15,7 @@ from metawalker.commands.common import (
     seed_type,
     spec_options,
     spec_values,
+    task_setting_names,
 )
 
 
@@ -28,7 +28,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
 
     if args.out is not None and not args.out.strip():
         raise UsageError("metawalker learn: --out needs a folder, got an empty path")
-    fields: dict[str, Any] = {"minutes": args.minutes} | spec_values(args, LEARN_SETTINGS)
+    fields: dict[str, Any] = {"minutes": args.minutes} | spec_values(args, task_setting_names())
     if args.seed is not None:
         fields["seed"] = args.seed
     if args.randomize is not None:
@@ -149,7 +149,7 @@ def register_learn(sub: Any) -> None:
         help="a named bundle of settings beyond the paper's learner, expanded before the options "
         "given here (which win): " + "; ".join(f"{p.name}: {p.reason}" for p in PRESETS.values()),
     )
-    spec_options(lp, LEARN_SETTINGS, "the --from policy's, else ")
+    spec_options(lp, task_setting_names(), "the --from policy's, else ")
     lp.add_argument(
         "--set",
         action="append",

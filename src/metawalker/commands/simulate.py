@@ -10,18 +10,23 @@ from typing import Any
 
 from metawalker.commands.common import (
     CONTROLLERS_HELP,
-    SIMULATE_SETTINGS,
     UsageError,
     check_rates,
     controller_from_name,
     emit,
     fmt,
+    gait_setting_names,
     int_at_least,
     json_default,
     positive_float,
     spec_options,
     spec_values,
 )
+
+
+def simulate_settings() -> tuple[str, ...]:
+    """The task settings ``simulate`` takes: the floor, the rates, the footstep limit, the robot logic."""
+    return ("terrain", "control_hz", "physics_dt_s", "max_footsteps", *gait_setting_names())
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -39,7 +44,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             f"metawalker simulate: --animate writes a GIF: give a FILE.gif, got {args.animate!r}"
         )
     controller, settings = controller_from_name(args.controller)
-    given = spec_values(args, SIMULATE_SETTINGS)
+    given = spec_values(args, simulate_settings())
     check_rates(settings, given, args.force_rate, "simulate")
     values = {"max_footsteps": 10**9} | settings | given
     try:
@@ -194,7 +199,7 @@ def register_simulate(sub: Any) -> None:
         default=60.0,
         help="simulated seconds (default 60)",
     )
-    spec_options(s, SIMULATE_SETTINGS, "the policy's, else ")
+    spec_options(s, simulate_settings(), "the policy's, else ")
     s.add_argument("--animate", metavar="FILE.gif", default=None, help="write a GIF of the walk")
     s.add_argument("--fps", type=positive_float("--fps", 100.0, 1.0), default=25.0, help="GIF frame rate")
     s.add_argument(
@@ -228,7 +233,9 @@ def register_bench(sub: Any) -> None:
         default=None,
         help="simulated seconds measured (default: sim 20, learn 600)",
     )
-    b.add_argument("--control-hz", type=positive_float("--control-hz", 1000.0, MIN_CONTROL_HZ), default=None)
+    spec_options(
+        b, ("control_hz",), "", {"control_hz": positive_float("--control-hz", 1000.0, MIN_CONTROL_HZ)}
+    )
     b.add_argument(
         "--pairs",
         type=int_at_least("--pairs", 1, 1000),
