@@ -28,7 +28,7 @@ from pathlib import Path
 
 from metawalker.io.policyfile import load_policy
 from metawalker.runs import RunConfig, make_episode
-from metawalker.runtime.cexport import BUILD_ROBOT, export_c
+from metawalker.runtime.cexport import BUILD_ROBOT, TRACE_WINDOW_TICKS, export_c
 from metawalker.runtime.cloop import CControllerProcess, run_c_loop
 from metawalker.sim.link import SimLink
 
@@ -72,9 +72,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="metawalker-cg-") as tmp:
         out = Path(tmp)
         export_c(policy, out, learning=True)
-        subprocess.run(
-            [*BUILD_ROBOT.split(), "-g", "-fno-inline", "-o", "metawalker_robot"], cwd=out, check=True
-        )
+        # Valgrind 3.19 reads no symbols of a program whose data is on a 2 MiB boundary: the
+        # table is placed as the compiler likes (its alignment matters to huge pages only).
+        build = [*BUILD_ROBOT.split(), "-g", "-fno-inline", "-DMW_TABLE_ALIGN=", "-o", "metawalker_robot"]
+        subprocess.run(build, cwd=out, check=True)
         wrapper = out / "under_callgrind.sh"
         wrapper.write_text(
             "#!/bin/sh\nexec valgrind -q --tool=callgrind --cache-sim=yes "
@@ -101,12 +102,25 @@ def main() -> None:
     for name, c in (("hardware_tick", physics), ("control_tick", control)):
         n = c["calls"]
         per[name] = {e: c[e] / n for e in EVENTS} | {"calls": n}
+    # The update's weight moves, made a slice a hardware tick after the control tick: per update,
+    # and its share of the hardware tick that makes a slice of it.
+    moves = costs.get("mw_move")
+    if moves is not None:
+        per["moves_per_update"] = {e: moves[e] / control["calls"] for e in EVENTS} | {
+            "calls": control["calls"]
+        }
     # A control tick's physics part is in mw_physics_tick (falls aside: they end the step there).
     mhz = args.mhz
     estimate = {}
     for name, c in per.items():
         cycles = c["Ir"] * args.cpi + (c["D1mr"] - c["DLmr"]) * args.l1_miss_cycles
         estimate[name + "_us"] = cycles / mhz + c["DLmr"] * args.miss_ns * 1e-3
+    if "moves_per_update" in per:
+        # A tick that moves a slice: the mean tick plus a 16th of an update's moves (less the mean
+        # tick's own share of them, which is small).
+        estimate["hardware_tick_with_slice_us"] = (
+            estimate["hardware_tick_us"] + estimate["moves_per_update_us"] / TRACE_WINDOW_TICKS
+        )
     budget = {"hardware_tick_us": 500.0, "control_tick_us": 40_000.0}
     result = {
         "policy": args.policy,

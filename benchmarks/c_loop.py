@@ -23,8 +23,20 @@ from pathlib import Path
 
 from metawalker.io.policyfile import load_policy
 from metawalker.runs import RunConfig, make_episode
-from metawalker.runtime.cloop import CControllerProcess, build_robot_program, run_c_loop
+from metawalker.runtime.cloop import CControllerProcess, build_robot_program, controller_core, run_c_loop
 from metawalker.sim.link import SimLink
+
+
+def cpu_times_s() -> dict[str, float]:
+    """The machine's CPU time since boot by kind (s, all cores; ``/proc/stat``), empty where absent:
+    ``steal`` is time a virtual machine's cores waited for the host."""
+    try:
+        fields = Path("/proc/stat").read_text().splitlines()[0].split()[1:]
+    except OSError:
+        return {}
+    names = ("user", "nice", "system", "idle", "iowait", "irq", "softirq", "steal")
+    tick = os.sysconf("SC_CLK_TCK")
+    return {name: int(value) / tick for name, value in zip(names, fields, strict=False)}
 
 
 def main() -> None:
@@ -38,15 +50,17 @@ def main() -> None:
     link = SimLink(make_episode(RunConfig.from_dict(policy.config), "flat").walker)
     with tempfile.TemporaryDirectory(prefix="metawalker-c-") as tmp:
         program = build_robot_program(policy, Path(tmp), learning=True)
-        cores = sorted(os.sched_getaffinity(0))
-        cpu = cores[-1] if args.sched_fifo and len(cores) > 1 else None
+        cpu = controller_core() if args.sched_fifo else None
         process = CControllerProcess(
             program, Path(tmp) / "robot.state", realtime_priority=args.sched_fifo, cpu=cpu
         )
+        before = cpu_times_s()
         try:
             report = run_c_loop(
                 link, process, args.seconds, realtime=True, restart_after_end=True, sched_fifo=args.sched_fifo
             )
+            huge_kib = process.huge_pages_kib()
+            after = cpu_times_s()
         finally:
             process.close()
             link.close()
@@ -56,7 +70,10 @@ def main() -> None:
             "cpu": platform.processor() or platform.machine(),
             "cores": os.cpu_count(),
             "load_average": os.getloadavg(),
+            "cpu_s_during_run": {k: round(after[k] - before[k], 2) for k in after if k in before},
         },
+        "table_bytes": policy.coder.config.table_size * 8,
+        "huge_pages_kib": huge_kib,
         **report.to_dict(),
     }
     text = json.dumps(result, indent=2)

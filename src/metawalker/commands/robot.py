@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -210,8 +209,9 @@ def cmd_onboard(args: argparse.Namespace) -> int:
                 f"simulator {r['simulator_scheduling']})",
                 f"  controller compute mean {comp['mean']:.1f} us, max {comp['max']:.1f} us wall; "
                 f"CPU time max {r['compute_cpu_us']['max']:.1f} us (control tick "
-                f"{r['compute_control_max_us']:.1f} us), {r['compute_over_budget']} ticks over 10 % "
-                "of a tick",
+                f"{r['compute_control_max_us']:.1f} us, other ticks "
+                f"{r['compute_hardware_cpu_us'].get('max', 0.0):.1f} us), {r['compute_over_budget']} "
+                "ticks over 10 % of a tick",
                 f"  late commands      {r['late_commands']} of {r['ticks']} ticks held: "
                 f"{r['late_compute']} compute, {r['late_hardware']} simulator, "
                 f"{r['late_preempted']} preemption or transport",
@@ -237,7 +237,7 @@ def _onboard_c(args: argparse.Namespace, policy: Any, link: Any, on_second: Any)
     """``onboard --runtime c``: export, compile and run the C controller in its own process."""
     import tempfile
 
-    from metawalker.runtime.cloop import CControllerProcess, build_robot_program, run_c_loop
+    from metawalker.runtime.cloop import CControllerProcess, build_robot_program, controller_core, run_c_loop
     from metawalker.runtime.robotstate import import_robot_state
 
     name = "metawalker onboard"
@@ -248,9 +248,8 @@ def _onboard_c(args: argparse.Namespace, policy: Any, link: Any, on_second: Any)
             raise UsageError(f"{name}: {exc}") from None
         state = Path(tmp) / "robot.state"
         fifo = args.realtime and args.sched_fifo
-        cores = sorted(os.sched_getaffinity(0)) if fifo and hasattr(os, "sched_getaffinity") else []
         process = CControllerProcess(
-            program, state, realtime_priority=fifo, cpu=cores[-1] if len(cores) > 1 else None
+            program, state, realtime_priority=fifo, cpu=controller_core() if fifo else None
         )
         try:
             report = run_c_loop(

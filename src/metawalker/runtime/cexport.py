@@ -89,7 +89,8 @@ class CExport:
     :param files: the files, in the export folder.
     :param weights: the weight precision.
     :param weight_bytes: the size of the weight table (bytes).
-    :param data_bytes: the size of all the policy's constant data (bytes).
+    :param data_bytes: the size of all the policy's constant data (bytes; a learning export's
+        table, ``weight_bytes`` more, is the initial one's copy).
     """
 
     files: tuple[Path, ...]
@@ -140,6 +141,11 @@ def _u64(value: int) -> str:
     return f"UINT64_C(0x{value & (2**64 - 1):016x})"
 
 
+TRACE_WINDOW_TICKS = 16
+"""The learning C controller moves the traced weights of an update over this many hardware ticks
+after the control tick (8 ms at 2 kHz), a slice per tick, instead of all in the control tick."""
+
+
 def _learning_settings(policy: Policy, seed: int | None) -> list[tuple[str, str, str]]:
     """The learner's ``#define`` lines: its parameters, rewards, episode limits, learning time and stream."""
     config = policy.config
@@ -151,8 +157,15 @@ def _learning_settings(policy: Policy, seed: int | None) -> list[tuple[str, str,
     stream = agent_rng(int(config["seed"]) if seed is None else int(seed)).bit_generator.state["state"]
     meta = policy.metadata
     capacity = params.trace_capacity(policy.coder.n_tilings)
+    ticks = steps_per_control(1.0 / float(config["control_hz"]), float(config["physics_dt_s"]))
+    window = min(TRACE_WINDOW_TICKS, max(1, ticks - 1))
     return [
         ("MW_TRACE_CAPACITY", str(capacity), "largest eligibility trace"),
+        (
+            "MW_TRACE_SLICE",
+            str(-(-capacity // window)),
+            f"traced weights moved per hardware tick: the update done within {window} ticks",
+        ),
         (
             "MW_SLOT_MAP_SIZE",
             str(1 << (2 * capacity - 1).bit_length()),
@@ -229,6 +242,15 @@ def check_exportable(policy: Policy) -> None:
         )
 
 
+OVERRIDABLE = ("MW_TRACE_SLICE",)
+"""Settings a build line may override (``-DMW_TRACE_SLICE=N``): they change when, not what, it computes."""
+
+
+def _define(name: str, value: str, doc: str) -> str:
+    line = f"#define {name} {value}" + (f" /* {doc} */" if doc else "")
+    return f"#ifndef {name}\n{line}\n#endif" if name in OVERRIDABLE else line
+
+
 def _header(
     policy: Policy,
     precision: str,
@@ -278,12 +300,13 @@ def _header(
         ]
     if learning:
         settings += _learning_settings(policy, seed)
-    defines = "\n".join(
-        f"#define {name} {value}" + (f" /* {doc} */" if doc else "") for name, value, doc in settings
-    )
+    defines = "\n".join(_define(name, value, doc) for name, value, doc in settings)
     state = ", ".join(STATE_NAMES)
     table = (
-        "mw_weight_t mw_weights[MW_TABLE_SIZE]" if learning else "const mw_weight_t mw_weights[MW_TABLE_SIZE]"
+        "mw_weight_t mw_weights[MW_TABLE_SIZE]; /* the table: mw_weights_initial after mw_init() */\n"
+        "extern const mw_weight_t mw_weights_initial[MW_TABLE_SIZE]"
+        if learning
+        else "const mw_weight_t mw_weights[MW_TABLE_SIZE]"
     )
     bits_doc = (
         "the table's precision: 64 double, 32 float (updated in place)"
@@ -328,6 +351,17 @@ extern const char mw_policy_json[]; /* the policy learning starts from, for `met
 """
 
 
+_TABLE_ALIGN = """/* The learned table on a 2 MiB boundary, so that huge pages can hold all of it (a compiler
+ * extension; any other compiler places it as it likes). */
+#if defined(__GNUC__) && !defined(MW_TABLE_ALIGN)
+#define MW_TABLE_ALIGN __attribute__((aligned(2097152)))
+#elif !defined(MW_TABLE_ALIGN)
+#define MW_TABLE_ALIGN
+#endif
+
+"""
+
+
 def _data(
     policy: Policy, precision: str, learning: bool, seed: int | None, export_id: str
 ) -> tuple[str, int, int]:
@@ -341,7 +375,12 @@ def _data(
     if learning:  # a mutable table of exact hexadecimal literals (float ones suffixed f)
         suffix = "f" if precision == "float32" else ""
         weight_text = _rows([_hex(float(v), suffix) for v in rounded], 6)
-        table = "mw_weight_t mw_weights[MW_TABLE_SIZE]"
+        # The learned table is uninitialised data (anonymous memory, which the host may back by
+        # huge pages: a table read at random costs a page walk per read on small pages).
+        table = (
+            "MW_TABLE_ALIGN mw_weight_t mw_weights[MW_TABLE_SIZE];\n"
+            "const mw_weight_t mw_weights_initial[MW_TABLE_SIZE]"
+        )
     else:
         digits = {"float16": "{:d}u", "float32": "0x{:08x}u", "float64": "UINT64_C(0x{:016x})"}[precision]
         weight_text = _rows([digits.format(int(b)) for b in patterns], 16 if precision == "float16" else 8)
@@ -350,6 +389,7 @@ def _data(
     coords = coder.action_coords
     if coords.min() < -(2**31) or coords.max() >= 2**31:
         raise ValueError("action tile coordinates beyond 32 bits")
+    align = _TABLE_ALIGN if learning else ""
     offset_rows = ",\n".join("    {" + ", ".join(_hex(v) for v in row) + "}" for row in offsets)
     coord_rows = ",\n".join("    {" + ", ".join(str(int(v)) for v in row) + "}" for row in coords)
     text = f"""/*
@@ -363,7 +403,7 @@ def _data(
 #error "metawalker_policy.c and metawalker_policy.h are of different exports: export the policy again"
 #endif
 
-const double mw_lows[MW_N_STATE] = {{{", ".join(_hex(v) for v in coder.lows[:n_state])}}};
+{align}const double mw_lows[MW_N_STATE] = {{{", ".join(_hex(v) for v in coder.lows[:n_state])}}};
 const double mw_inv_widths[MW_N_STATE] = {{{", ".join(_hex(v) for v in coder.inv_widths[:n_state])}}};
 const double mw_offsets[MW_N_TILINGS][MW_N_STATE] = {{
 {offset_rows}

@@ -135,8 +135,10 @@ class CControllerProcess:
         self._buf = b""
         self.scheduling = "default"
         """How the process is scheduled: ``default``, or ``SCHED_FIFO`` when it was granted."""
-        if cpu is not None and hasattr(os, "sched_setaffinity"):
-            os.sched_setaffinity(self._proc.pid, {cpu})
+        self.cpu = cpu if hasattr(os, "sched_setaffinity") else None
+        """The core the process is pinned to (``None``: not pinned)."""
+        if self.cpu is not None:
+            os.sched_setaffinity(self._proc.pid, {self.cpu})
         if realtime_priority and hasattr(os, "sched_setscheduler"):
             try:
                 os.sched_setscheduler(self._proc.pid, os.SCHED_FIFO, os.sched_param(50))
@@ -145,6 +147,18 @@ class CControllerProcess:
                 self.scheduling = "default (SCHED_FIFO not permitted)"
         if cpu is not None:
             self.scheduling += f", core {cpu}"
+
+    def huge_pages_kib(self) -> int | None:
+        """The process's memory in transparent huge pages (KiB, ``AnonHugePages`` of
+        ``/proc/PID/smaps_rollup``); ``None`` where the system does not say."""
+        try:
+            text = Path(f"/proc/{self._proc.pid}/smaps_rollup").read_text()
+        except OSError:
+            return None
+        for line in text.splitlines():
+            if line.startswith("AnonHugePages:"):
+                return int(line.split()[1])
+        return None
 
     def send(self, op: int, readings: Readings | None = None) -> int:
         """Send a request; returns its sequence number."""
@@ -227,8 +241,10 @@ class CLoopReport(WalkReport):
     :param compute_us: the controller's own compute per tick, wall time: mean, 99.9th percentile,
         maximum; ``compute_cpu_us`` the same in CPU time (preemption left out);
         ``compute_control_max_us`` the longest control tick's (CPU time), ``compute_control_cpu_us``
-        the control ticks' percentiles (50, 90, 99), maximum and count; ``compute_over_budget``
-        ticks whose CPU time exceeded 10 % of a tick.
+        the control ticks' percentiles (50, 90, 99), maximum and count, ``compute_hardware_cpu_us``
+        the same of the other ticks (those without a control step), ``compute_start_cpu_us``
+        the episode starts' (``mw_start``) maximum and count; ``compute_over_budget`` ticks whose
+        CPU time exceeded 10 % of a tick.
     :param late_commands: ticks whose command was not there by the next tick's start (held);
         ``late_compute`` of those where the controller's compute (CPU time) alone exceeded the
         time left, ``late_hardware`` where the readings were sent after the deadline (the
@@ -242,6 +258,8 @@ class CLoopReport(WalkReport):
     compute_cpu_us: dict[str, float] = field(default_factory=dict)
     compute_control_max_us: float = 0.0
     compute_control_cpu_us: dict[str, float] = field(default_factory=dict)
+    compute_hardware_cpu_us: dict[str, float] = field(default_factory=dict)
+    compute_start_cpu_us: dict[str, float] = field(default_factory=dict)
     compute_over_budget: int = 0
     late_commands: int = 0
     late_compute: int = 0
@@ -261,6 +279,15 @@ def _wait_until(deadline: float) -> None:
             return
         if left > SPIN_S:
             time.sleep(left - SPIN_S)
+
+
+def controller_core() -> int | None:
+    """A core of its own for the controller's process: the last this process may run on, or
+    ``None`` on a machine of one core (or one that does not say)."""
+    if not hasattr(os, "sched_getaffinity"):
+        return None
+    cores = sorted(os.sched_getaffinity(0))
+    return cores[-1] if len(cores) > 1 else None
 
 
 def realtime_scheduling(priority: int = 40) -> str:
@@ -303,16 +330,31 @@ def run_c_loop(
     ends when the controller says so; with ``restart_after_end`` (learning) the link restarts
     the robot and a new episode begins, else the loop stops. The distance is
     ``Readings.hip_x_m`` (the link must give it). ``sched_fifo``: the loop runs under
-    ``SCHED_FIFO`` where permitted (start the process with ``realtime_priority`` too).
+    ``SCHED_FIFO`` where permitted (start the process with ``realtime_priority`` too), and off
+    the core the process is pinned to, so that the simulator neither preempts the controller nor
+    evicts its caches.
     """
     granted = realtime_scheduling() if sched_fifo else "default"
+    affinity = os.sched_getaffinity(0) if sched_fifo and process.cpu is not None else None
+    if affinity is not None and affinity - {process.cpu}:
+        os.sched_setaffinity(0, affinity - {process.cpu})
     try:
         report = _run(link, process, seconds, realtime, restart_after_end, on_second, mass_kg)
     finally:
         if granted == "SCHED_FIFO":
             default_scheduling()
+        if affinity is not None:
+            os.sched_setaffinity(0, affinity)
     report.simulator_scheduling = granted
     return report
+
+
+def _percentiles(times: np.ndarray) -> dict[str, float]:
+    """Percentiles 50, 90, 99, maximum and count of CPU times (us)."""
+    return {f"p{q:g}": float(np.percentile(times, q)) for q in (50, 90, 99)} | {
+        "max": float(times.max()),
+        "count": int(times.size),
+    }
 
 
 def _run(
@@ -335,6 +377,8 @@ def _run(
     compute = np.zeros(n_ticks)
     cpu = np.zeros(n_ticks)
     control_cpu: list[float] = []
+    control = np.zeros(n_ticks, dtype=bool)
+    start_cpu: list[float] = []
     control_max = 0.0
     done_fs, done_dist, done_work = 0, 0.0, 0.0
 
@@ -343,6 +387,7 @@ def _run(
         if readings.hip_x_m is None:
             raise ValueError("run_c_loop needs a link that measures the hip's position (hip_x_m)")
         reply = process.call(OP_START_L if link.stance == "L" else OP_START_R, readings)
+        start_cpu.append(reply.cpu_s * 1e6)
         return reply.command, readings.hip_x_m
 
     command, x0 = begin()
@@ -364,6 +409,7 @@ def _run(
         if reply.control:
             control_max = max(control_max, cpu[j])
             control_cpu.append(cpu[j])
+            control[j] = True
         acts = j + 1
         if realtime and reply.replied_at > deadline:
             report.late_commands += 1
@@ -449,9 +495,12 @@ def _run(
             setattr(report, name, {k: float(v) for k, v in stats.items()})
         report.compute_over_budget = int(np.count_nonzero(cpu[:n] > 0.1 * dt * 1e6))
         if control_cpu:
-            report.compute_control_cpu_us = {
-                f"p{q:g}": float(np.percentile(control_cpu, q)) for q in (50, 90, 99)
-            } | {"max": float(max(control_cpu)), "count": len(control_cpu)}
+            report.compute_control_cpu_us = _percentiles(np.array(control_cpu))
+        hardware = cpu[:n][~control[:n]]
+        if hardware.size:
+            report.compute_hardware_cpu_us = _percentiles(hardware)
+    if start_cpu:
+        report.compute_start_cpu_us = {"max": float(max(start_cpu)), "count": len(start_cpu)}
     report.compute_control_max_us = control_max
     report.finish(dt, done_fs, done_dist, done_work, mass)
     return report

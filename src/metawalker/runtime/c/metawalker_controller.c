@@ -373,36 +373,99 @@ static uint32_t mw_map_home(uint32_t f)
     return (uint32_t)((f * UINT32_C(2654435761)) & (uint32_t)(MW_SLOT_MAP_SIZE - 1));
 }
 
-static int32_t mw_slot_find(const mw_learner *l, uint32_t f)
+static int32_t mw_slot_find(const mw_trace *tr, uint32_t f)
 {
     uint32_t i = mw_map_home(f);
-    while (l->map_key[i] != 0) {
-        if (l->map_key[i] == f + 1) {
-            return l->map_slot[i];
+    while (tr->map_key[i] != 0) {
+        if (tr->map_key[i] == f + 1) {
+            return tr->map_slot[i];
         }
         i = (i + 1) & (uint32_t)(MW_SLOT_MAP_SIZE - 1);
     }
     return -1;
 }
 
-static void mw_slot_put(mw_learner *l, uint32_t f, int32_t slot)
+static void mw_slot_put(mw_trace *tr, uint32_t f, int32_t slot)
 {
     uint32_t i = mw_map_home(f);
-    while (l->map_key[i] != 0 && l->map_key[i] != f + 1) {
+    while (tr->map_key[i] != 0 && tr->map_key[i] != f + 1) {
         i = (i + 1) & (uint32_t)(MW_SLOT_MAP_SIZE - 1);
     }
-    l->map_key[i] = f + 1;
-    l->map_slot[i] = slot;
+    tr->map_key[i] = f + 1;
+    tr->map_slot[i] = slot;
 }
 
+static void mw_trace_empty(mw_trace *tr)
+{
+    memset(tr->map_key, 0, sizeof tr->map_key);
+    tr->n = 0;
+}
+
+/* Up to `budget` of the last update's weight moves (qlambda.update's loop), each followed by
+ * that entry's decay (qlambda.decay_trace) when the trace is kept: the same operations on every
+ * weight as the two loops one after the other, each weight being traced once. */
+static void mw_move(mw_learner *l, int budget)
+{
+    const double decay = MW_GAMMA * MW_LAMBDA;
+    const mw_trace *src = &l->traces[1 - l->cur];
+    mw_trace *dst = &l->traces[l->cur];
+    int k = l->done, end;
+    if (!l->pending) {
+        return;
+    }
+    end = budget < src->n - k ? k + budget : src->n;
+    for (; k < end; ++k) {
+        uint32_t f = src->idx[k];
+        mw_weights[f] += l->step * src->e[k];
+        if (l->keep) {
+            double e = src->e[k] * decay;
+            if (e >= MW_TRACE_THRESHOLD) {
+                dst->idx[dst->n] = f;
+                dst->e[dst->n] = e;
+                mw_slot_put(dst, f, dst->n);
+                dst->n += 1;
+            }
+        }
+    }
+    l->done = k;
+    if (k == src->n) {
+        l->pending = 0;
+    }
+}
+
+/* A weight as the last update leaves it, whether or not its move is made yet (exact: the move's
+ * own arithmetic). */
+static double mw_w(const mw_learner *l, uint32_t f)
+{
+    if (l->pending) {
+        const mw_trace *src = &l->traces[1 - l->cur];
+        int32_t slot = mw_slot_find(src, f);
+        if (slot >= l->done) {
+            return (double)(mw_weight_t)(mw_weights[f] + l->step * src->e[slot]);
+        }
+    }
+    return (double)mw_weights[f];
+}
+
+/* Q of every action (qlambda.q_all): a read per distinct tile, the sums in the kernel's order. */
 static void mw_q_all(mw_controller *c)
 {
     const double inv = 1.0 / MW_N_TILINGS;
+    double w[MW_N_ACTIONS][MW_N_TILINGS];
     int a, t;
+    for (t = 0; t < MW_N_TILINGS; ++t) {
+        double value = 0.0;
+        for (a = 0; a < MW_N_ACTIONS; ++a) {
+            if (a == 0 || c->feats[a][t] != c->feats[a - 1][t]) {
+                value = mw_w(&c->learn, c->feats[a][t]);
+            }
+            w[a][t] = value;
+        }
+    }
     for (a = 0; a < MW_N_ACTIONS; ++a) {
         double s = 0.0;
         for (t = 0; t < MW_N_TILINGS; ++t) {
-            s += (double)mw_weights[c->feats[a][t]];
+            s += w[a][t];
         }
         c->q[a] = s * inv;
     }
@@ -436,57 +499,66 @@ static int mw_choose(mw_controller *c, double epsilon)
     return a;
 }
 
+/* Cut the trace (qlambda.clear_trace); moves still to be made are made, without the decay. */
 static void mw_clear_trace(mw_learner *l)
 {
-    memset(l->map_key, 0, sizeof l->map_key);
-    l->n_trace = 0;
+    mw_trace_empty(&l->traces[l->cur]);
+    l->keep = 0;
 }
 
-/* Replace the trace of (s, a), then move every traced weight by alpha * delta * e. */
-static void mw_update(mw_controller *c, double target)
+/* Replace the trace of (s, a), then move every traced weight by alpha * delta * e (over the
+ * next hardware ticks) and decay the trace (keep = 1) or cut it (keep = 0). */
+static void mw_update(mw_controller *c, double target, int keep)
 {
     mw_learner *l = &c->learn;
-    double s = 0.0, delta, step;
-    int t, k, n = l->n_trace;
+    mw_trace *tr;
+    double s = 0.0, delta;
+    int t, n;
+    mw_move(l, MW_TRACE_CAPACITY); /* the last update's moves, if a step ended early */
+    tr = &l->traces[l->cur];
+    n = tr->n;
     for (t = 0; t < MW_N_TILINGS; ++t) {
         s += (double)mw_weights[c->sa[t]];
     }
     delta = target - s / MW_N_TILINGS;
     for (t = 0; t < MW_N_TILINGS; ++t) {
         uint32_t f = c->sa[t];
-        int32_t slot = mw_slot_find(l, f);
+        int32_t slot = mw_slot_find(tr, f);
         if (slot >= 0) {
-            l->trace_e[slot] = 1.0;
+            tr->e[slot] = 1.0;
         } else {
-            l->trace_idx[n] = f;
-            l->trace_e[n] = 1.0;
-            mw_slot_put(l, f, n);
+            tr->idx[n] = f;
+            tr->e[n] = 1.0;
+            mw_slot_put(tr, f, n);
             n += 1;
         }
     }
-    l->n_trace = n;
-    step = MW_ALPHA * delta;
-    for (k = 0; k < n; ++k) {
-        mw_weights[l->trace_idx[k]] += step * l->trace_e[k];
-    }
+    tr->n = n;
+    l->step = MW_ALPHA * delta;
+    l->keep = keep;
+    l->done = 0;
+    l->pending = 1;
+    l->cur = 1 - l->cur;
+    mw_trace_empty(&l->traces[l->cur]);
 }
 
-static void mw_decay_trace(mw_learner *l)
+void mw_settle(mw_controller *c)
 {
+    mw_move(&c->learn, MW_TRACE_CAPACITY);
+}
+
+int mw_trace_length(const mw_controller *c)
+{
+    const mw_learner *l = &c->learn;
     const double decay = MW_GAMMA * MW_LAMBDA;
-    int k, j = 0;
-    memset(l->map_key, 0, sizeof l->map_key); /* refilled with the traces that stay */
-    for (k = 0; k < l->n_trace; ++k) {
-        double e = l->trace_e[k] * decay;
-        uint32_t f = l->trace_idx[k];
-        if (e >= MW_TRACE_THRESHOLD) {
-            l->trace_idx[j] = f;
-            l->trace_e[j] = e;
-            mw_slot_put(l, f, j);
-            j += 1;
+    int n = l->traces[l->cur].n, k;
+    if (l->pending && l->keep) {
+        const mw_trace *src = &l->traces[1 - l->cur];
+        for (k = l->done; k < src->n; ++k) {
+            n += src->e[k] * decay >= MW_TRACE_THRESHOLD;
         }
     }
-    l->n_trace = j;
+    return n;
 }
 
 /* qlambda.step: modes as its StepMode. */
@@ -496,25 +568,18 @@ static void mw_learn_step(mw_controller *c, double reward, int mode, double epsi
 {
     int a, t;
     if (mode == MW_TERMINAL) {
-        mw_update(c, reward);
-        mw_clear_trace(&c->learn);
+        mw_update(c, reward, 0);
         return;
     }
     mw_all_features(c->state, c->feats);
     mw_q_all(c);
     if (mode == MW_TRUNCATED) {
-        mw_update(c, reward + MW_GAMMA * c->q[mw_argmax(c->q)]);
-        mw_clear_trace(&c->learn);
+        mw_update(c, reward + MW_GAMMA * c->q[mw_argmax(c->q)], 0);
         return;
     }
     a = mw_choose(c, epsilon);
     if (mode == MW_CONTINUE) {
-        mw_update(c, reward + MW_GAMMA * c->q[mw_argmax(c->q)]);
-        if (c->explored) {
-            mw_clear_trace(&c->learn);
-        } else {
-            mw_decay_trace(&c->learn);
-        }
+        mw_update(c, reward + MW_GAMMA * c->q[mw_argmax(c->q)], !c->explored);
     }
     for (t = 0; t < MW_N_TILINGS; ++t) {
         c->sa[t] = c->feats[a][t];
@@ -526,6 +591,7 @@ void mw_init(mw_controller *c)
 {
     mw_learner *l = &c->learn;
     memset(c, 0, sizeof *c); /* an empty trace and slot map */
+    memcpy(mw_weights, mw_weights_initial, sizeof mw_weights);
     l->rng.state_hi = MW_RNG_STATE_HI;
     l->rng.state_lo = MW_RNG_STATE_LO;
     l->rng.inc_hi = MW_RNG_INC_HI;
@@ -694,13 +760,14 @@ static void mw_field(mw_sink *s, const char *name)
     mw_puts(s, "\": ");
 }
 
-int mw_save_state(const mw_controller *c, int (*write)(void *ctx, const void *data, size_t n), void *ctx)
+int mw_save_state(mw_controller *c, int (*write)(void *ctx, const void *data, size_t n), void *ctx)
 {
     const mw_learner *l = &c->learn;
     const uint16_t probe = 1;
     mw_sink s;
     uint64_t bits, words[2], sum = 0;
     uint32_t i;
+    mw_settle(c);
     s.write = write;
     s.ctx = ctx;
     s.failed = 0;
@@ -786,6 +853,9 @@ mw_command mw_physics_tick(mw_controller *c, const mw_readings *r)
     int fell;
 #if MW_LEARNING
     double touchdowns = c->ks[MW_KS_TOUCHDOWNS];
+#endif
+#if MW_LEARNING
+    mw_move(&c->learn, MW_TRACE_SLICE);
 #endif
     if (c->stopped) {
         return mw_command_now(c);

@@ -18,7 +18,8 @@
  * Learning (MW_LEARNING 1): call mw_init() once, then mw_start() for every episode (the
  * operator's restart). The control tick pays the trainer's reward of the policy's problem,
  * updates the weights (mw_weights, float64 or float32) and chooses the next action
- * epsilon-greedily from the exported random stream (NumPy's PCG64, ported); the footstep and
+ * epsilon-greedily from the exported random stream (NumPy's PCG64, ported), and moves the
+ * traced weights over the next hardware ticks (MW_TRACE_SLICE a tick); the footstep and
  * time limits, a fall, or an end given to mw_control_tick_end() end an episode, after which
  * the motor gets no torque until the next mw_start(). mw_save_state() writes what was
  * learned; `metawalker import` turns it into a policy file.
@@ -90,7 +91,19 @@ typedef struct {
     uint64_t state_hi, state_lo, inc_hi, inc_lo;
 } mw_pcg64;
 
-/* What the learner keeps across episodes. */
+/* An eligibility trace. */
+typedef struct {
+    int n;                           /* entries */
+    uint32_t idx[MW_TRACE_CAPACITY]; /* traced weights */
+    double e[MW_TRACE_CAPACITY];     /* their traces */
+    uint32_t map_key[MW_SLOT_MAP_SIZE]; /* the slot map: a traced weight's index + 1, 0 empty */
+    int32_t map_slot[MW_SLOT_MAP_SIZE]; /* its slot in the trace */
+} mw_trace;
+
+/* What the learner keeps across episodes. An update's moves of the traced weights are made
+ * over the next hardware ticks, MW_TRACE_SLICE a tick (the next decision needs them only a
+ * control step later): traces[1 - cur] is the trace being moved, from entry `done` on, by
+ * `step` each; what of it stays (decayed) goes into traces[cur], the trace from then on. */
 typedef struct {
     mw_pcg64 rng;
     uint64_t draws;                        /* random numbers drawn from the stream */
@@ -99,11 +112,12 @@ typedef struct {
     long runs_on_board;                    /* of which learned here */
     long discarded;                        /* episodes whose last transition was discarded */
     int initialised;
-    int n_trace;                           /* entries of the eligibility trace */
-    uint32_t trace_idx[MW_TRACE_CAPACITY]; /* traced weights */
-    double trace_e[MW_TRACE_CAPACITY];     /* their traces */
-    uint32_t map_key[MW_SLOT_MAP_SIZE];    /* the slot map: a traced weight's index + 1, 0 empty */
-    int32_t map_slot[MW_SLOT_MAP_SIZE];    /* its slot in the trace */
+    mw_trace traces[2];
+    int cur;                               /* traces[cur] is the trace */
+    int pending;                           /* 1 while an update's moves are being made */
+    int keep;                              /* 1: the moved trace decays into traces[cur]; 0: it is cut */
+    int done;                              /* entries of traces[1 - cur] moved */
+    double step;                           /* alpha * delta of that update */
 } mw_learner;
 #endif
 
@@ -157,7 +171,12 @@ double mw_epsilon_at(double learning_time_s);
 double mw_random(mw_pcg64 *g);
 /* Write what was learned (a robot-state file: a header line, a JSON line, the table as
  * float64) through write(ctx, data, n), which returns 0 on success; returns 0 on success. */
-int mw_save_state(const mw_controller *c, int (*write)(void *ctx, const void *data, size_t n), void *ctx);
+int mw_save_state(mw_controller *c, int (*write)(void *ctx, const void *data, size_t n), void *ctx);
+/* Make the last update's remaining weight moves now, so that mw_weights holds what was learned
+ * (mw_save_state does it; the hardware ticks do it a slice at a time). */
+void mw_settle(mw_controller *c);
+/* Entries of the eligibility trace once the last update's moves are made. */
+int mw_trace_length(const mw_controller *c);
 #endif
 
 /* Readings from an array: foot switch L, R, body, hip L, hip R, knee L, knee R, body rate, hip

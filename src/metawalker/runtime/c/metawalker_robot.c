@@ -25,14 +25,19 @@
  * CLOCK_MONOTONIC: the clock of Python's time.monotonic on Linux) and the compute's CPU time
  * (ns, CLOCK_THREAD_CPUTIME_ID: without the time the process was preempted).
  *
- * At start the process locks its memory (mlockall, where permitted), so that no page fault
- * (the weight table's first write, for one) lands in a tick.
+ * At start the process asks for the learned weight table in huge pages (madvise MADV_HUGEPAGE,
+ * Linux, where transparent huge pages are enabled: on 4 KiB pages every read of the hashed
+ * table is a page walk, which a virtual machine makes several memory reads long), then locks
+ * its memory (mlockall, where permitted), so that no page fault (the weight table's first write,
+ * for one) lands in a tick.
  *
  * Build: cc -std=c99 -O2 -ffp-contract=off metawalker_controller.c metawalker_policy.c
  *        metawalker_robot.c -lm -o metawalker_robot
  */
 #define _POSIX_C_SOURCE 200809L
+#define _DEFAULT_SOURCE /* madvise */
 
+#include <stdint.h>
 #include <stdio.h>
 #include <string.h>
 #include <sys/mman.h>
@@ -75,6 +80,19 @@ static int write_file(void *ctx, const void *data, size_t n)
 {
     return fwrite(data, 1, n, (FILE *)ctx) == n ? 0 : 1;
 }
+
+/* Huge pages for the whole 2 MiB pages inside the table, before its first write (best effort). */
+static void table_in_huge_pages(void)
+{
+#ifdef MADV_HUGEPAGE
+    const uintptr_t huge = (uintptr_t)2 << 20;
+    uintptr_t start = ((uintptr_t)mw_weights + huge - 1) & ~(huge - 1);
+    uintptr_t end = ((uintptr_t)mw_weights + sizeof mw_weights) & ~(huge - 1);
+    if (end > start) {
+        (void)madvise((void *)start, (size_t)(end - start), MADV_HUGEPAGE);
+    }
+#endif
+}
 #endif
 
 int main(int argc, char **argv)
@@ -85,6 +103,7 @@ int main(int argc, char **argv)
     mw_command cmd;
     memset(&cmd, 0, sizeof cmd);
 #if MW_LEARNING
+    table_in_huge_pages();
     mw_init(&c);
 #endif
     (void)mlockall(MCL_CURRENT | MCL_FUTURE); /* best effort: refused without the privilege */

@@ -101,7 +101,7 @@ static int learn(const char *path, const char *state_out)
         control = steps != c.control_steps || ended != c.outcome;
         printf("%.17g %d %d %d %d %d %.17g %.17g %d %d %d %d\n", cmd.hip_torque_nm, cmd.knee_latch_l,
                cmd.knee_latch_r, (int)c.ks[MW_KS_FOOTSTEPS], (int)c.ks[MW_KS_STANCE], control, c.reward, c.epsilon, c.action, c.explored,
-               c.learn.n_trace, c.outcome);
+               mw_trace_length(&c), c.outcome);
     }
     printf("learned %.17g %ld %ld %lu\n", c.learn.learning_time_s, c.learn.learning_runs, c.learn.discarded,
            (unsigned long)c.learn.draws);
