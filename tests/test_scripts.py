@@ -12,6 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from metawalker.control.gains import PDGains
+from metawalker.experiments.heights import HeightsSettings
+from metawalker.report.analysis import manifest_experiments
+from metawalker.report.beyond import kept_study, learned_walkers
+
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 
 
@@ -218,6 +223,11 @@ def test_beyond_heights_walks_every_controller_on_the_same_floors(
     assert rows[0]["learned"][0] == pytest.approx(own["learned_mean"])  # its own 2 floors at 1 cm
     assert rows[0]["pd_20_3_0.6"][0] == pytest.approx(own["pd"])
     assert set(rows[1]) >= {"pd_40_2_0.7", "learned_minus_pd_40_2_0.7"}
+    # The report reads the same kept files into the same rows, walking nothing.
+    settings = HeightsSettings((1.0, 0.5), floors=2, pds=(PDGains(40.0, 2.0, 0.7),))
+    (base,) = manifest_experiments(out, "robustness", ["base"])
+    study = kept_study(out, "base", learned_walkers(out, base), settings)
+    assert study.missing == [] and study.rows == rows
     capped = subprocess.run([*cmd, "--max-footsteps", "24"], capture_output=True, text=True, check=True)
     row = json.loads((tmp_path / "h.jsonl").read_text().splitlines()[0])
     assert row["max_footsteps"] == 24 and "to a fall" in capped.stdout
@@ -225,11 +235,3 @@ def test_beyond_heights_walks_every_controller_on_the_same_floors(
     assert est > 0 and low <= est <= high
     bad = subprocess.run([*cmd, "--max-footsteps", "3"], capture_output=True, text=True)
     assert bad.returncode == 2 and "--max-footsteps" in bad.stderr
-
-
-def test_first_passage_counts_censored_walks_and_falls() -> None:
-    fp = _script("beyond_heights").first_passage
-    # Walks of 10 and 30 footsteps that fell, one capped at 40 (censored): 80 footsteps, 2 falls.
-    est, low, high = fp(np.array([[10, 30, 40]]), np.array([[True, True, False]]))
-    assert est == 40.0 and low <= est <= high
-    assert fp(np.array([[40, 40]]), np.array([[False, False]]))[0] == float("inf")

@@ -4,8 +4,9 @@ The one room that drives both ``experiments`` (running) and ``report``
 (reading what was run), so neither imports the other's way round. Between
 the two it evaluates the download candidates (the best walkers of each
 ranking, under the transfer mix), which needs both: the ranking to choose
-them, the simulation to test them; and it tests the robustness runs'
-controllers on their experiment's ``verdict_floors``.
+them, the simulation to test them; it tests the robustness runs'
+controllers on their experiment's ``verdict_floors``; and, asked to, it walks
+the heights study of the experiments beyond the paper.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from metawalker.experiments.backends import Backend, die_with_parent
 from metawalker.experiments.compare import compare_manifest, compare_tasks
 from metawalker.experiments.config import REPORT_SECTIONS
 from metawalker.experiments.floors import kept_outcomes, retest_and_keep, verdict_floors_of
+from metawalker.experiments.heights import HeightsSettings, HeightWalk, height_walks, kept_walk, walk
 from metawalker.experiments.plan import PAPER_EXPERIMENTS, packaged_configs, plan, write_manifest
 from metawalker.experiments.sweep import SweepOutcome, run_sweep
 from metawalker.experiments.transfer import (
@@ -32,7 +34,7 @@ from metawalker.experiments.transfer import (
 )
 from metawalker.io.files import read_json
 from metawalker.io.store import ResultsStore, claim_folder, folder_lock
-from metawalker.report import analysis
+from metawalker.report import analysis, beyond
 from metawalker.report.build import build_report, check_runs
 from metawalker.report.compare import write_compare_report
 
@@ -200,16 +202,71 @@ def retest_on_verdict_floors(out: Path, *, workers: int = 1, progress: bool = Fa
     return _run_jobs(jobs, "verdict floors", "controller", workers, progress)
 
 
+def pending_heights(out: Path, settings: HeightsSettings) -> list[HeightWalk]:
+    """The walks of the heights study ``settings`` whose outcomes ``out`` does not keep yet: of the
+    learned walkers of ``settings.experiments`` (every experiment beyond the paper when empty,
+    :func:`metawalker.report.beyond.is_beyond`) and of the PDs, each once. ``ValueError`` when a
+    named experiment is not one of them or none has finished learned runs."""
+    manifest = read_json(out / "manifest.json")
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("experiments"), list):
+        return []  # build_report says what is wrong with it
+    chosen = beyond.beyond_experiments(manifest["experiments"])
+    have = [e["name"] for e in chosen]
+    for name in settings.experiments:
+        if name not in have:
+            raise ValueError(
+                f"--experiment {name}: not a robustness experiment with a preset in {out / 'manifest.json'} "
+                f"(those: {', '.join(have) or 'none'})"
+            )
+    if settings.experiments:
+        chosen = [e for e in chosen if e["name"] in settings.experiments]
+    corrupt = check_runs(ResultsStore(out))
+    jobs: dict[Path, HeightWalk] = {}
+    for exp in chosen:
+        walkers = beyond.learned_walkers(out, exp, corrupt)
+        if walkers:
+            for job in height_walks(out, walkers, settings):
+                jobs.setdefault(job.path, job)
+    if not any(job.policy_file is not None for job in jobs.values()):
+        raise ValueError(
+            f"--heights: no finished learned runs of {', '.join(have) or 'any preset experiment'}"
+        )
+    return [job for job in jobs.values() if kept_walk(job) is None]
+
+
+def _walk_height(job: HeightWalk) -> str:
+    walk(job)
+    return job.path.name
+
+
+def walk_heights(
+    out: Path, settings: HeightsSettings, *, workers: int = 1, progress: bool = False
+) -> list[str]:
+    """Walk what the heights study ``settings`` misses in ``out`` (kept in its
+    ``heights-floors<N>-seed<S>[-cap<C>]/``), ``workers`` at a time; the files that could not be
+    walked (a warning on stderr names each): the report shows those heights as not walked yet."""
+    jobs = [(job.path.name, _walk_height, (job,)) for job in pending_heights(out, settings)]
+    return _run_jobs(jobs, "heights study", "walk", workers, progress)
+
+
 def write_report(
-    out: str | Path, *, workers: int = 1, progress: bool = False, notify: Callable[[str], None] | None = None
+    out: str | Path,
+    *,
+    workers: int = 1,
+    progress: bool = False,
+    notify: Callable[[str], None] | None = None,
+    heights: HeightsSettings | None = None,
 ) -> Path:
     """Evaluate the pending download candidates, test the robustness runs on their verdict floors,
-    then (re)write the report of ``out``; ``notify`` is told of corrupt runs (one line each)."""
+    walk what the heights study ``heights`` misses (if given), then (re)write the report of ``out``;
+    ``notify`` is told of corrupt runs (one line each)."""
     out = Path(out)
     if (out / "manifest.json").is_file():
         check_runs(ResultsStore(out), notify)  # first, so that the corrupt runs are told of once
         evaluate_candidates(out, workers=workers, progress=progress)
         retest_on_verdict_floors(out, workers=workers, progress=progress)
+        if heights is not None:
+            walk_heights(out, heights, workers=workers, progress=progress)
     return build_report(out, notify)
 
 

@@ -16,7 +16,9 @@ from metawalker.commands.common import (
     positive_float,
     positive_int,
     seed_count,
+    seed_type,
     set_items,
+    spec_options,
     split_names,
 )
 
@@ -128,6 +130,46 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return _run_experiments(args, paper_paths(), mode, out)
 
 
+def _heights_settings(args: argparse.Namespace) -> Any:
+    """The heights study ``metawalker report`` is asked to walk, or ``None`` without ``--heights``."""
+    from metawalker.experiments.heights import SUCCESS_AT, HeightsSettings
+
+    study_options = {
+        "--floors": args.floors is not None,
+        "--eval-seed": args.eval_seed is not None,
+        "--pd": bool(args.pd),
+        "--max-footsteps": args.max_footsteps is not None,
+        "--experiment": bool(args.experiment),
+    }
+    if args.heights is None:
+        given = [name for name, on in study_options.items() if on]
+        if given:
+            raise UsageError(
+                f"metawalker report: {', '.join(given)} need --heights (the tile heights to walk)"
+            )
+        return None
+    try:
+        return HeightsSettings(
+            tuple(args.heights),
+            floors=200 if args.floors is None else args.floors,
+            eval_seed=1000 if args.eval_seed is None else args.eval_seed,
+            pds=tuple(args.pd),
+            cap=SUCCESS_AT if args.max_footsteps is None else args.max_footsteps,
+            experiments=tuple(args.experiment),
+        )
+    except ValueError as exc:
+        raise UsageError(f"metawalker report: {exc}") from None
+
+
+def _pd_option(text: str) -> Any:
+    from metawalker.control.gains import parse_pd_gains
+
+    try:
+        return parse_pd_gains(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"--pd {exc}") from None
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     from metawalker.io.store import FolderBusyError, NotOurFolderError
     from metawalker.pipeline import write_report
@@ -136,9 +178,10 @@ def cmd_report(args: argparse.Namespace) -> int:
         print(f"metawalker report: {line}", file=sys.stderr, flush=True)
 
     workers = args.workers or os.cpu_count() or 1
+    heights = _heights_settings(args)
     try:
-        path = write_report(args.results, workers=workers, progress=True, notify=notify)
-    except (FileNotFoundError, NotOurFolderError, FolderBusyError) as exc:
+        path = write_report(args.results, workers=workers, progress=True, notify=notify, heights=heights)
+    except (FileNotFoundError, NotOurFolderError, FolderBusyError, ValueError) as exc:
         raise UsageError(f"metawalker report: {exc}") from None
     print(f"report: {path}")
     return 0
@@ -283,5 +326,43 @@ def register_report(sub: Any) -> None:
         type=positive_int("--workers"),
         default=None,
         help="processes for those tests (default: all CPUs)",
+    )
+    study = rpt.add_argument_group(
+        "heights study",
+        "walk the learned walkers of the robustness experiments with a preset ([run] preset) on the "
+        "evaluation floors of these tile heights, beside Meta's PD, before the report (its 'Beyond the "
+        "paper' section shows every study the folder keeps); --max-footsteps past 16: the mean "
+        "first-passage time, footsteps to a fall",
+    )
+    study.add_argument(
+        "--heights",
+        nargs="+",
+        type=positive_float("--heights", 5.0),
+        metavar="CM",
+        help="tile heights (cm; floors of heights uniform in [0, h]), e.g. 1 1.5 2 3",
+    )
+    study.add_argument(
+        "--floors", type=positive_int("--floors"), help="evaluation floors per height (default 200)"
+    )
+    study.add_argument(
+        "--eval-seed", type=seed_type("--eval-seed"), metavar="S", help="seed of the floors (default 1000)"
+    )
+    study.add_argument(
+        "--pd",
+        action="append",
+        default=[],
+        type=_pd_option,
+        metavar="KP,KD,REF",
+        help="Meta's PD with these gains too (N m/rad, N m s/rad, rad; repeatable)",
+    )
+    # The study's walks end at this footstep limit (16 to 1000, checked with the other settings).
+    spec_options(study, ["max_footsteps"], default_from="")
+    study.add_argument(
+        "--experiment",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="only this experiment's walkers (repeatable; default: every robustness experiment "
+        "with a preset)",
     )
     rpt.set_defaults(func=cmd_report)

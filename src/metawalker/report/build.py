@@ -22,12 +22,14 @@ import numba
 import numpy as np
 
 from metawalker import __version__
+from metawalker.control.gains import PDGains
 from metawalker.experiments.config import REPORT_SECTIONS
 from metawalker.experiments.floors import kept_outcomes, verdict_floors_of
+from metawalker.experiments.heights import META_PD, SUCCESS_AT, HeightsSettings, pd_key
 from metawalker.experiments.transfer import cached_candidate, candidate_settings
 from metawalker.io.files import read_json, write_json_atomic, write_text_atomic
 from metawalker.io.store import FolderBusyError, ResultsStore, check_ours, folder_lock
-from metawalker.report import analysis, paper, plots
+from metawalker.report import analysis, beyond, paper, plots
 from metawalker.report.stats import Interval, wilson_interval
 from metawalker.task.spec import Outcome
 
@@ -619,6 +621,176 @@ def _convergence(rep: _Report, runs: list[analysis.Run]) -> None:
     rep.add(f"The paper: runs of {paper.CONVERGENCE_HOURS:g} simulated hours showed no performance drop.")
 
 
+def _gains(g: PDGains) -> str:
+    """A PD's name in the report's tables."""
+    name = "Meta's PD" if g == META_PD else "PD"
+    return f"{name} (Kp {g.kp_nm_per_rad:g}, Kd {g.kd_nms_per_rad:g}, {g.reference_rad:g} rad)"
+
+
+def _est_ci(triple: list[float], fmt: str = ".3f") -> str:
+    """``est [low, high]`` of an (estimate, low, high) triple."""
+    return f"{format(triple[0], fmt)} {_ci(triple[1:], fmt)}"
+
+
+def _footsteps(x: float) -> str:
+    """Footsteps to a fall for a table: three figures, or "no fall"."""
+    if not np.isfinite(x):
+        return "no fall"
+    return f"{x:.0f}" if x >= 100 else f"{x:.1f}"
+
+
+def _success_table(rep: _Report, study: beyond.Study) -> None:
+    s, rows = study.settings, study.rows
+    pds = s.all_pds
+    seeds = rows[0]["seeds"]
+    table = []
+    for r in rows:
+        per_seed = r["learned_per_seed"]
+        cells = [
+            _f(r["height_cm"], "g"),
+            _est_ci(r["learned"]),
+            f"{min(per_seed):.3f}-{max(per_seed):.3f}",
+        ]
+        cells += [_est_ci(r[pd_key(g)]) for g in pds]
+        for g in pds:
+            d = r[f"learned_minus_{pd_key(g)}"]
+            cells.append(f"{_est_ci(d, '+.3f')}: {beyond.paired_verdict(d, seeds)}")
+        table.append(cells)
+    header = [
+        "tile height [cm]",
+        f"learned: mean success, {seeds} seeds x {s.floors} floors",
+        "learned: per seed",
+        *(f"{_gains(g)}, {s.floors} floors" for g in pds),
+        *(f"learned - {_gains(g)}, paired" for g in pds),
+    ]
+    rep.add(_table(header, table))
+    rep.figure(
+        plots.heights_plot(
+            rows,
+            {"learned": f"{rep.experiment} ({seeds} seeds)"} | {pd_key(g): _gains(g) for g in pds},
+            rep.figure_path("beyond_heights"),
+        ),
+        f"Success (16 footsteps) against tile height on the first {s.floors} evaluation floors of seed "
+        f"{s.eval_seed}: the learned walkers (mean over seeds) and the PDs on the same floors, 95 % "
+        "intervals.",
+    )
+
+
+def _first_passage_table(rep: _Report, study: beyond.Study) -> None:
+    s, rows = study.settings, study.rows
+    seeds = rows[0]["seeds"]
+    table = []
+    for r in rows:
+        table.append(
+            [
+                _f(r["height_cm"], "g"),
+                f"learned, {seeds} seeds",
+                f"{_footsteps(r['learned_mfpt'][0])} "
+                f"[{_footsteps(r['learned_mfpt'][1])}, {_footsteps(r['learned_mfpt'][2])}]",
+                _est_ci(r["learned"]),
+                "-",
+            ]
+        )
+        for g in s.all_pds:
+            m = r[f"{pd_key(g)}_mfpt"]
+            table.append(
+                [
+                    _f(r["height_cm"], "g"),
+                    _gains(g),
+                    f"{_footsteps(m[0])} [{_footsteps(m[1])}, {_footsteps(m[2])}]",
+                    _est_ci(r[pd_key(g)]),
+                    beyond.intervals_verdict(r["learned_mfpt"], m, seeds),
+                ]
+            )
+    rep.add(
+        f"\nBeyond 16 footsteps: footsteps to a fall on the first {s.floors} evaluation floors of seed "
+        f"{s.eval_seed}, walks capped at {s.cap} footsteps:\n"
+    )
+    rep.add(
+        _table(
+            [
+                "tile height [cm]",
+                "controller",
+                f"footsteps to a fall [95 %], {s.floors} floors",
+                f"success at {SUCCESS_AT} footsteps [95 %]",
+                "learned against it",
+            ],
+            table,
+        )
+    )
+    rep.add(
+        "Footsteps to a fall: the footsteps walked over the falls, every walk counted and the capped ones "
+        "censored (the maximum-likelihood mean of a constant fall rate per footstep, which extrapolates "
+        "past the cap), with a bootstrap over seeds and floors (over floors for a PD). Learned against it: "
+        "better or worse when the two intervals do not overlap, undecided with fewer than "
+        f"{analysis.MIN_VERDICT_N} learned seeds."
+    )
+
+
+def _command(s: HeightsSettings, heights: list[float]) -> str:
+    """The ``metawalker report`` options that walk a study's ``heights``."""
+    text = f"--heights {' '.join(f'{h:g}' for h in heights)} --floors {s.floors}"
+    if s.eval_seed != 1000:
+        text += f" --eval-seed {s.eval_seed}"
+    text += "".join(f" --pd {g.kp_nm_per_rad:g},{g.kd_nms_per_rad:g},{g.reference_rad:g}" for g in s.pds)
+    if s.cap != SUCCESS_AT:
+        text += f" --max-footsteps {s.cap}"
+    return text
+
+
+def _beyond(rep: _Report, manifest: dict[str, Any], corrupt: dict[str, list[str]]) -> None:
+    """The heights studies of the experiments beyond the paper (:mod:`metawalker.report.beyond`)."""
+    parts = []
+    for exp in beyond.beyond_experiments(manifest["experiments"]):
+        walkers = beyond.learned_walkers(rep.out, exp, corrupt)
+        studies = beyond.kept_studies(rep.out, exp["name"], walkers) if walkers else []
+        if studies:
+            parts.append((exp, studies))
+    if not parts:
+        return
+    rep.add("\n## Beyond the paper\n")
+    rep.add(
+        "The robustness experiments whose runs learn with a preset (their file's `[run] preset`; the "
+        "paper's learner has none), at tile heights other than they learned on: each finished learned "
+        "walker walks greedily on the first N evaluation floors of a seed at every height of a study, "
+        "beside Meta's PD with its default gains and with other gains, on the same floors. `metawalker "
+        "report DIR --heights H [H ...] [--floors N] [--pd KP,KD,REF ...] [--max-footsteps C]` walks "
+        "what a study misses and keeps it in `heights-floors<N>-seed<S>[-cap<C>]/`; every study kept "
+        "there is shown. Brackets: 95 % intervals (a bootstrap over the learned seeds and the floors "
+        "for the learned mean; Wilson over the floors for a PD; the same bootstrap, paired on the "
+        "floors, for learned - PD). Learned - PD: better or worse when its interval excludes 0, level "
+        f"when it holds 0, undecided with fewer than {analysis.MIN_VERDICT_N} learned seeds: a preset "
+        "beats a PD only where it is better."
+    )
+    for exp, studies in parts:
+        rep.experiment = exp["name"]
+        learned_on = (exp.get("experiment") or {}).get("heights_cm") or []
+        on = f", learned on {', '.join(f'{h:g}' for h in learned_on)} cm tiles" if learned_on else ""
+        rep.add(f"\n### {exp['name']}: preset `{exp['run']['preset']}`{on}\n")
+        kept = []
+        for study in studies:
+            s = study.settings
+            if study.rows:
+                (_success_table if s.cap == SUCCESS_AT else _first_passage_table)(rep, study)
+            if study.missing:
+                rep.add(
+                    f"Not walked yet at {', '.join(f'{h:g}' for h in study.missing)} cm in "
+                    f"`{s.folder(rep.out).name}/` (some controller's outcomes are missing): `metawalker "
+                    f"report DIR {_command(s, study.missing)}` walks them."
+                )
+            kept.append(
+                {
+                    "floors": s.floors,
+                    "eval_seed": s.eval_seed,
+                    "max_footsteps": s.cap,
+                    "pds": [pd_key(g) for g in s.all_pds],
+                    "rows": study.rows,
+                    "missing_heights_cm": study.missing,
+                }
+            )
+        rep.put("beyond_heights", kept)
+
+
 def versions() -> dict[str, str]:
     """Software versions and machine behind the report."""
     from metawalker.sim.machine import machine_info
@@ -752,6 +924,7 @@ def build_report(out: str | Path, notify: Callable[[str], None] | None = None) -
             "success lies above 0.5, or above the PD's interval); *fails*: it lies outside (below); "
             f"*undecided*: fewer than {analysis.MIN_VERDICT_N} runs, or (robustness) the intervals overlap."
         )
+    _beyond(rep, manifest, corrupt)
     if corrupt:
         rep.add("\n## Corrupt runs\n")
         rep.add(

@@ -24,9 +24,9 @@ def _grid(runs: list[Run], points: int = 240) -> np.ndarray:
     return np.linspace(0.0, end, points)
 
 
-def _save(fig: plt.Figure, path: Path) -> Path:
+def _save(fig: plt.Figure, path: Path, dpi: int = DPI) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
 
@@ -123,6 +123,39 @@ def robustness_plot(rob: dict[str, Any], path: Path) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, path)
+
+
+def heights_plot(
+    rows: list[dict[str, Any]],
+    lines: dict[str, str],
+    path: Path,
+    extra: dict[str, list[tuple[float, ...]]] | None = None,
+    dpi: int = DPI,
+) -> Path:
+    """Success (16 footsteps) against tile height with 95 % intervals, a line per controller.
+
+    :param rows: rows of :func:`metawalker.report.beyond.heights_rows` (one per height, cm).
+    :param lines: the rows' keys to draw (``learned``, a PD's key), each with its legend label, in
+        drawing order; the first is drawn solid, the rest dashed.
+    :param extra: other controllers' measured success, label to points (height cm, est, low, high).
+    """
+    heights = [r["height_cm"] for r in rows]
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for i, (key, label) in enumerate(lines.items()):
+        est = np.array([r[key][0] for r in rows])
+        err = np.maximum(0.0, [[r[key][0] - r[key][1] for r in rows], [r[key][2] - r[key][0] for r in rows]])
+        ax.errorbar(heights, est, yerr=err, fmt="-o" if i == 0 else "--s", capsize=3, label=label)
+    for label, points in (extra or {}).items():
+        h, est, low, high = (np.array(v) for v in zip(*points, strict=True))
+        ax.errorbar(h, est, yerr=np.maximum(0.0, [est - low, high - est]), fmt=":^", capsize=3, label=label)
+    ax.set_xlabel("tile height (cm): heights uniform in [0, h]")
+    ax.set_ylabel(f"success: 16 footsteps on {rows[0]['floors']} floors")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Success against tile height (95 % intervals)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return _save(fig, path, dpi)
 
 
 def ramp_plot(groups: dict[float, list[Run]], change_min: float, path: Path) -> Path:
