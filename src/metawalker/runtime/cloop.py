@@ -117,6 +117,8 @@ class CControllerProcess:
     :param state_out: where the process writes what it learned on :meth:`save`.
     :param cpu: pin the process to this core (``None``: leave it).
     :param realtime_priority: ask for ``SCHED_FIFO`` (granted only where the machine permits).
+    :param poll: the process polls the bus instead of sleeping between requests (``--poll``:
+        for a process with a core of its own, whose caches then stay warm).
     """
 
     def __init__(
@@ -126,8 +128,10 @@ class CControllerProcess:
         *,
         cpu: int | None = None,
         realtime_priority: bool = False,
+        poll: bool = False,
     ) -> None:
-        args = [str(program)] + ([str(state_out)] if state_out is not None else [])
+        args = [str(program), *(["--poll"] if poll else [])]
+        args += [str(state_out)] if state_out is not None else []
         self._proc = subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0)
         self._out = self._proc.stdout.fileno()
         self._in = self._proc.stdin.fileno()
@@ -147,6 +151,8 @@ class CControllerProcess:
                 self.scheduling = "default (SCHED_FIFO not permitted)"
         if cpu is not None:
             self.scheduling += f", core {cpu}"
+        if poll:
+            self.scheduling += ", polling"
 
     def huge_pages_kib(self) -> int | None:
         """The process's memory in transparent huge pages (KiB, ``AnonHugePages`` of
@@ -244,11 +250,14 @@ class CLoopReport(WalkReport):
         the control ticks' percentiles (50, 90, 99), maximum and count, ``compute_hardware_cpu_us``
         the same of the other ticks (those without a control step), ``compute_start_cpu_us``
         the episode starts' (``mw_start``) maximum and count; ``compute_over_budget`` ticks whose
-        CPU time exceeded 10 % of a tick.
+        CPU time exceeded 10 % of a tick, ``over_budget_ticks`` which (tick numbers from 0, the
+        first 1,000).
     :param late_commands: ticks whose command was not there by the next tick's start (held);
         ``late_compute`` of those where the controller's compute (CPU time) alone exceeded the
-        time left, ``late_hardware`` where the readings were sent after the deadline (the
-        simulator's own lateness), ``late_preempted`` the rest (scheduling, transport).
+        time left (``late_compute_ticks``: which, the first 1,000), ``late_hardware`` where the
+        readings were sent after the deadline (the simulator's own lateness), ``late_preempted``
+        the rest (scheduling, transport). Under a virtual machine a process's CPU time includes
+        the time the host took its core, so what is booked to compute may be the host's.
     """
 
     scheduling: str = "default"
@@ -261,8 +270,10 @@ class CLoopReport(WalkReport):
     compute_hardware_cpu_us: dict[str, float] = field(default_factory=dict)
     compute_start_cpu_us: dict[str, float] = field(default_factory=dict)
     compute_over_budget: int = 0
+    over_budget_ticks: list[int] = field(default_factory=list)
     late_commands: int = 0
     late_compute: int = 0
+    late_compute_ticks: list[int] = field(default_factory=list)
     late_hardware: int = 0
     late_preempted: int = 0
 
@@ -349,6 +360,10 @@ def run_c_loop(
     return report
 
 
+TICKS_LISTED = 1000
+"""How many over-budget and late-for-compute ticks a report lists by number."""
+
+
 def _percentiles(times: np.ndarray) -> dict[str, float]:
     """Percentiles 50, 90, 99, maximum and count of CPU times (us)."""
     return {f"p{q:g}": float(np.percentile(times, q)) for q in (50, 90, 99)} | {
@@ -417,6 +432,8 @@ def _run(
                 report.late_hardware += 1
             elif reply.cpu_s > deadline - sent_at:
                 report.late_compute += 1
+                if len(report.late_compute_ticks) < TICKS_LISTED:
+                    report.late_compute_ticks.append(j)
             else:
                 report.late_preempted += 1
             acts = math.ceil((reply.replied_at - t_start) / dt)
@@ -493,7 +510,9 @@ def _run(
         for name, times in (("compute_us", compute[:n]), ("compute_cpu_us", cpu[:n])):
             stats = {"mean": times.mean(), "p99.9": np.percentile(times, 99.9), "max": times.max()}
             setattr(report, name, {k: float(v) for k, v in stats.items()})
-        report.compute_over_budget = int(np.count_nonzero(cpu[:n] > 0.1 * dt * 1e6))
+        over = np.flatnonzero(cpu[:n] > 0.1 * dt * 1e6)
+        report.compute_over_budget = int(over.size)
+        report.over_budget_ticks = [int(j) for j in over[:TICKS_LISTED]]
         if control_cpu:
             report.compute_control_cpu_us = _percentiles(np.array(control_cpu))
         hardware = cpu[:n][~control[:n]]

@@ -447,12 +447,23 @@ static double mw_w(const mw_learner *l, uint32_t f)
     return (double)mw_weights[f];
 }
 
-/* Q of every action (qlambda.q_all): a read per distinct tile, the sums in the kernel's order. */
+/* Q of every action (qlambda.q_all), the sums in the kernel's order; while moves are still to be
+ * made, one look into the moved trace per distinct tile. */
 static void mw_q_all(mw_controller *c)
 {
     const double inv = 1.0 / MW_N_TILINGS;
     double w[MW_N_ACTIONS][MW_N_TILINGS];
     int a, t;
+    if (!c->learn.pending) {
+        for (a = 0; a < MW_N_ACTIONS; ++a) {
+            double s = 0.0;
+            for (t = 0; t < MW_N_TILINGS; ++t) {
+                s += (double)mw_weights[c->feats[a][t]];
+            }
+            c->q[a] = s * inv;
+        }
+        return;
+    }
     for (t = 0; t < MW_N_TILINGS; ++t) {
         double value = 0.0;
         for (a = 0; a < MW_N_ACTIONS; ++a) {
