@@ -5,14 +5,17 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import inspect
+import math
+import re
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from metawalker.cli import build_parser, main
-from metawalker.commands.common import spec_values, task_setting_names
+from metawalker.commands.common import UsageError, spec_values, task_setting_names
 from metawalker.configtools import FieldError
 from metawalker.control.pd import PDController
 from metawalker.envs.meta import MetaEnv
@@ -30,6 +33,7 @@ from metawalker.robot.logic import (
     reset_logic,
     step_length,
 )
+from metawalker.robot.mjcf import MIN_PHYSICS_DT_S
 from metawalker.runs import RunConfig, make_episode, make_walker
 from metawalker.runtime import OnboardController
 from metawalker.runtime.cexport import export_c
@@ -78,30 +82,52 @@ def _commands(
                 yield from _commands(sub, f"{prefix}{name} ")
 
 
-NOT_THE_SETTING = {("analyze footfall", "terrain")}
-"""Options named after a task setting that are not it: ``analyze footfall --terrain`` is the kind
-of its evaluation floors (flat or tiles, default tiles:1); the task it runs keeps the flat floor."""
+NOT_THE_SETTING = {
+    ("analyze footfall", "terrain"),
+    ("compare", "minutes"),
+    ("export", "seed"),
+    ("onboard", "seed"),
+    ("transfer", "seed"),
+}
+"""Options named after a setting that are not it: ``analyze footfall --terrain`` is the kind
+of its evaluation floors (flat or tiles, default tiles:1); the task it runs keeps the flat floor.
+``compare --minutes`` is the budget of each of its runs (its own default, 30); the ``--seed`` of
+``export``, ``onboard`` and ``transfer`` seeds their exploration or their drawn robots."""
+SESSION = {name: d for name, d in setting_docs(RunConfig).items() if name not in SETTINGS}
+"""The learning session's own declared settings (``RunConfig``'s beyond the task's)."""
+
+
+def _help_of(d: dict[str, Any]) -> str:
+    """How an option's help ends: the declared default, then the declared range (numbers)."""
+    shown = "" if d["type"] == "str" else f"; range {d['range'].text()}"
+    return f"{d['default']}{shown})"
 
 
 def test_every_option_of_a_setting_is_built_from_its_declaration() -> None:
-    """Walk the settings against the command line: an option that takes a task setting, in any
-    command, has the setting's name, its doc and declared default in the help, and leaves the
-    value to the declaration (its default is ``None``); learn has one for every setting."""
+    """Walk the settings against the command line: an option that takes a declared setting, in any
+    command, has the setting's name, its doc, declared default and range in the help, and leaves the
+    value to the declaration (its default is ``None``); learn has one for every task setting and for
+    the session's seed, minutes and randomize."""
+    declared = SETTINGS | SESSION
     seen = set()
     for command, parser in _commands(build_parser()):
         for action in parser._actions:
             names = {o.lstrip("-").replace("-", "_") for o in action.option_strings} | {action.dest}
-            for name in sorted(names & set(SETTINGS)):
+            for name in sorted(names & set(declared)):
                 if (command, name) in NOT_THE_SETTING:
                     continue
                 seen.add((command, name))
-                d = SETTINGS[name]
+                d = declared[name]
                 assert action.dest == name, (command, name)
                 assert "--" + name.replace("_", "-") in action.option_strings, (command, name)
                 assert action.default is None, (command, name)
-                assert d["doc"] in action.help and f"{d['default']})" in action.help, (command, name)
+                assert d["doc"] in action.help and action.help.endswith(_help_of(d)), (command, name)
+                if d["range"] is not None and d["range"].choices is not None:
+                    assert tuple(action.choices) == d["range"].choices, (command, name)
     assert NOT_THE_SETTING.isdisjoint(seen)
-    assert {name for command, name in seen if command == "learn"} == set(SETTINGS)
+    assert {name for command, name in seen if command == "learn"} == set(SETTINGS) | set(SESSION)
+    assert set(SESSION) == {"seed", "minutes", "randomize"}
+    assert {command for command, name in seen if name in SESSION} == {"learn"}
     assert ("bench", "control_hz") in seen
 
 
@@ -120,6 +146,7 @@ def test_learn_takes_every_setting_under_its_name() -> None:
         ("episode_timeout_s", -1.0),
         ("torque_limit_nm", float("inf")),
         ("control_hz", 30.0),
+        ("control_hz", 4000.0),  # in the declared range, but over 1 / physics_dt_s
     ],
 )
 def test_one_check_refuses_a_bad_setting_everywhere(field: str, value: float) -> None:
@@ -129,6 +156,92 @@ def test_one_check_refuses_a_bad_setting_everywhere(field: str, value: float) ->
         RunConfig(**{field: value})
     with pytest.raises(ValueError, match=field):
         MetaEnv(**{field: value})
+
+
+# --------------------------------------------------------------------------- declared ranges
+RANGED = {name: d for name, d in (SETTINGS | SESSION).items() if d["range"] is not None}
+
+
+def _range_cases() -> list[tuple[str, Any, bool]]:
+    """(setting, value, in its range) for every declared range: each bound (in the range unless
+    open) and the nearest value beyond it (the next float, or integer); for choices, each choice
+    and a name that is none of them."""
+    cases = []
+    for name, d in RANGED.items():
+        r = d["range"]
+        if r.choices is not None:
+            cases += [(name, choice, True) for choice in r.choices] + [(name, "nowhere", False)]
+            continue
+        for bound, is_open, side in ((r.low, r.low_open, -1), (r.high, r.high_open, 1)):
+            if bound is not None:
+                beyond = bound + side if r.integer else math.nextafter(bound, side * math.inf)
+                cases += [(name, bound, not is_open), (name, beyond, False)]
+    return cases
+
+
+def _with(name: str, value: Any) -> dict[str, Any]:
+    """What a case needs besides its setting: the fastest control rates need a physics step that short."""
+    if name == "control_hz" and value * TaskSpec.physics_dt_s > 1:
+        return {"physics_dt_s": MIN_PHYSICS_DT_S}
+    return {}
+
+
+def _flags(values: dict[str, Any]) -> list[str]:
+    """The options that give ``values`` (``--name=VALUE``: a value such as -5e-324 is no option)."""
+    return [f"--{k.replace('_', '-')}={v}" for k, v in values.items()]
+
+
+def test_every_number_setting_declares_its_range() -> None:
+    for name, d in (SETTINGS | SESSION).items():
+        assert d["range"] is not None or name == "terrain", name  # the terrain's syntax is code
+    assert RANGED["torque_limit_nm"]["range"].text() == "(0, 100]"
+    assert RANGED["seed"]["range"].text() == "[0, 2^63 - 1]"
+    assert RANGED["control_hz"]["range"].high == 1e5 and RANGED["control_hz"]["range"].text() == "[1, 100000]"
+
+
+@pytest.mark.parametrize(("name", "value", "inside"), _range_cases(), ids=lambda v: repr(v))
+def test_every_declared_range_is_enforced_alike_by_the_config_the_command_line_and_the_env(
+    name: str, value: Any, inside: bool
+) -> None:
+    """The dataclass, ``learn``'s option and (a task setting) ``MetaEnv`` take a value at an
+    inclusive bound and refuse the nearest value beyond one, each in one line naming the setting
+    (the option) and the range."""
+    d = RANGED[name]
+    r, flag, also = d["range"], "--" + name.replace("_", "-"), _with(name, value)
+    parser = build_parser()
+    if inside:
+        assert getattr(RunConfig(**{name: value}, **also), name) == value
+        args = parser.parse_args(["learn", *_flags({name: value} | also)])
+        given = spec_values(args, (*task_setting_names(), *SESSION))
+        assert given == {name: value} | also
+        assert getattr(RunConfig.from_dict(given, "learn"), name) == value
+        if name in SETTINGS:
+            assert getattr(TaskSpec(**{name: value}, **also), name) == value
+            assert getattr(MetaEnv(**{name: value}, **also).task, name) == value
+        return
+    must = re.escape(f"{name}: must be {r.must(d['unit'])}, got {value!r}")
+    with pytest.raises(FieldError, match=must):
+        RunConfig(**{name: value}, **also)
+    with pytest.raises(UsageError) as refused:
+        parser.parse_args(["learn", *_flags({name: value} | also)])
+    message = str(refused.value)
+    assert "\n" not in message and f"argument {flag}" in message, message
+    if r.choices is None:
+        assert f"{flag} must be {r.must(d['unit'])}, got {value}" in message, message
+    else:
+        assert all(choice in message for choice in r.choices), message
+    if name in SETTINGS:
+        with pytest.raises(FieldError, match=must):
+            TaskSpec(**{name: value}, **also)
+        with pytest.raises(ValueError, match=must):
+            MetaEnv(**{name: value}, **also)
+
+
+def test_the_settings_table_shows_every_declared_range() -> None:
+    text = (Path(__file__).parents[1] / "docs" / "settings.md").read_text()
+    rows = {row.split(" | ")[0].strip("| `"): row for row in text.splitlines() if row.startswith("| `")}
+    for name, d in RANGED.items():
+        assert f" | `{d['range'].text()}` | " in rows[name], name
 
 
 # --------------------------------------------------------------------------- knee-release delay
@@ -185,9 +298,9 @@ def test_a_policy_runs_on_board_and_in_c_with_the_knee_release_delay_it_learned_
 
 def test_learn_takes_the_knee_release_delay_from_the_command_line(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["learn", "--knee-release-delay-s", "-1", "--minutes", "0.1"]) == 2
-    assert "--knee-release-delay-s must be >= 0" in capsys.readouterr().err
+    assert "--knee-release-delay-s must be in [0, 0.5] s, got -1" in capsys.readouterr().err
     assert main(["learn", "--knee-release-delay-s", "0.9", "--minutes", "0.1"]) == 2
-    assert "knee_release_delay_s" in capsys.readouterr().err
+    assert "--knee-release-delay-s must be in [0, 0.5] s, got 0.9" in capsys.readouterr().err
 
 
 # --------------------------------------------------------------------------- minimum step length

@@ -49,9 +49,11 @@ from metawalker.task.perturbations import CONDITIONS, PerturbedEpisodes, conditi
 from metawalker.task.spec import (
     GAIT_SETTINGS,
     MAX_MINUTES,
+    MAX_SEED,
     TaskSpec,
     require_range,
     require_terrain,
+    setting,
     setting_docs,
 )
 
@@ -214,16 +216,13 @@ class RunConfig(TaskSpec):
     and time limits, torque limit, walk footstep reward) are inherited from
     :class:`metawalker.task.TaskSpec`, where each is declared with its unit and doc.
 
-    :param seed: seed of the weights, exploration and tile heights.
-    :param minutes: simulated minutes of learning (test runs not counted).
+    Its own settings that the command line takes (``seed``, ``minutes``, ``randomize``) are
+    declared with :func:`~metawalker.task.spec.setting` too, with their unit, doc and range.
+
     :param terrain_changes: floors that replace the terrain during learning.
     :param test_every: a test run after every this many learning runs (20).
     :param learner: Watkins' Q(lambda) and exploration parameters.
     :param tiles: the tile coder.
-    :param randomize: learn on robots drawn anew for every learning run (domain
-        randomisation): ``none`` (the paper), ``mix`` (every perturbation of
-        :data:`metawalker.task.perturbations.MIX`) or one perturbation's name
-        (``delay``, ``sensor_noise``, ...); on the level floor only.
     :param residual_pd_nm: 0 (the paper): the learned action is the hip torque. Above 0:
         Meta's PD runs in the physics loop at 2 kHz and the learned action, chosen at the
         control rate, is an offset in [-residual_pd_nm, +residual_pd_nm] N m added to its
@@ -234,27 +233,30 @@ class RunConfig(TaskSpec):
     :param residual_pd_reference_rad: its reference lead of the swing thigh (rad).
     """
 
-    seed: int = 0
-    minutes: float = 60.0
+    seed: int = setting(0, "", "seed of the weights, exploration and floors", low=0, high=MAX_SEED)
+    minutes: float = setting(
+        60.0, "min", "simulated minutes of learning", low=0.0, low_open=True, high=MAX_MINUTES
+    )
     terrain_changes: tuple[TerrainChange, ...] = ()
     test_every: int = 20
     learner: LearnerParams = field(default_factory=LearnerParams)
     tiles: TileCodingConfig = field(default_factory=TileCodingConfig)
-    randomize: str = "none"
+    randomize: str = setting(
+        "none",
+        "",
+        "learn on robots drawn anew every learning run (domain randomisation), on the level floor: "
+        "mix, or one perturbation of 'metawalker transfer'; none: the paper",
+        choices=RANDOMIZE,
+    )
     residual_pd_nm: float = RESIDUAL_DEFAULTS["residual_pd_nm"]
     residual_pd_kp: float = RESIDUAL_DEFAULTS["residual_pd_kp"]
     residual_pd_kd: float = RESIDUAL_DEFAULTS["residual_pd_kd"]
     residual_pd_reference_rad: float = RESIDUAL_DEFAULTS["residual_pd_reference_rad"]
 
     def __post_init__(self) -> None:
-        super().__post_init__()
-        if not (0 <= self.seed < 2**63):
-            raise FieldError("seed", f"must be a non-negative integer, got {self.seed}")
-        require_range("minutes", self.minutes, 0.0, MAX_MINUTES, "min", low_open=True)
+        super().__post_init__()  # the declared ranges (seed, minutes, randomize too), the task's checks
         if self.test_every < 1:
             raise FieldError("test_every", f"must be >= 1, got {self.test_every}")
-        if self.randomize not in RANDOMIZE:
-            raise FieldError("randomize", f"must be one of {', '.join(RANDOMIZE)}, got {self.randomize!r}")
         if self.randomize != "none" and (self.terrain != "flat" or self.terrain_changes):
             raise FieldError(
                 "randomize",
@@ -704,15 +706,16 @@ def _param_docs(cls: type) -> dict[str, str]:
 
 def settings_reference() -> list[dict[str, Any]]:
     """Every run setting, declared once in the run configuration's dataclasses: ``{"key", "default",
-    "unit", "doc"}`` each, a nested table's keys dotted (``learner.alpha``), in declaration order.
+    "unit", "range", "doc"}`` each (``range``: the declared range as text, ``""`` where a setting
+    declares none), a nested table's keys dotted (``learner.alpha``), in declaration order.
 
     The key is what a TOML ``[run]`` table, ``metawalker learn --set KEY=VALUE`` and the policy
     file's config take; ``docs/settings.md`` is this list (``tests/test_settings.py`` checks it).
     """
     from dataclasses import fields as dataclass_fields
 
-    declared = setting_docs(TaskSpec)
-    docs = _param_docs(TaskSpec) | _param_docs(RunConfig)
+    declared = setting_docs(RunConfig)
+    docs = _param_docs(RunConfig)
     run = RunConfig()
     out: list[dict[str, Any]] = []
     for f in dataclass_fields(RunConfig):
@@ -721,13 +724,16 @@ def settings_reference() -> list[dict[str, Any]]:
             nested = _param_docs(cls)
             for g in dataclass_fields(cls):
                 value = to_dict(getattr(getattr(run, f.name), g.name))
-                out.append({"key": f"{f.name}.{g.name}", "default": value, "unit": "", "doc": nested[g.name]})
+                key = f"{f.name}.{g.name}"
+                out.append({"key": key, "default": value, "unit": "", "range": "", "doc": nested[g.name]})
             continue
         if f.name in declared:
-            unit, doc = declared[f.name]["unit"], declared[f.name]["doc"]
+            d = declared[f.name]
+            unit, doc, bounds = d["unit"], d["doc"], d["range"].text() if d["range"] is not None else ""
         else:
-            unit, doc = "", docs[f.name]
-        out.append({"key": f.name, "default": to_dict(getattr(run, f.name)), "unit": unit, "doc": doc})
+            unit, doc, bounds = "", docs[f.name], ""
+        default = to_dict(getattr(run, f.name))
+        out.append({"key": f.name, "default": default, "unit": unit, "range": bounds, "doc": doc})
     return out
 
 
@@ -735,11 +741,12 @@ def settings_markdown() -> str:
     """:func:`settings_reference` as the Markdown table of ``docs/settings.md``."""
     import json
 
-    lines = ["| setting | default | unit | what |", "|---|---|---|---|"]
+    lines = ["| setting | default | unit | range | what |", "|---|---|---|---|---|"]
     for s in settings_reference():
         default = json.dumps(s["default"])
         doc = re.sub(r":\w+:`~?([^`]+)`", r"`\1`", s["doc"]).replace("``", "`").replace("|", "\\|")
-        lines.append(f"| `{s['key']}` | `{default}` | {s['unit'] or '-'} | {doc} |")
+        bounds = f"`{s['range']}`" if s["range"] else "-"
+        lines.append(f"| `{s['key']}` | `{default}` | {s['unit'] or '-'} | {bounds} | {doc} |")
     return "\n".join(lines) + "\n"
 
 

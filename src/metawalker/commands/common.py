@@ -137,38 +137,64 @@ def json_default(obj: Any) -> Any:
 
 
 # --------------------------------------------------------------------------- settings
+def setting_type(flag: str, bounds: Any, unit: str, integer: bool) -> Callable[[str], Any]:
+    """An argparse type for a setting with a declared range (:class:`metawalker.task.spec.Range`):
+    the number (an integer with ``integer``) if the range has it, else argparse's one-line error
+    naming ``flag`` and the range."""
+
+    def parse(text: str) -> Any:
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} must be {bounds.must(unit)}, got {text!r}") from None
+        if not bounds.contains(value):
+            raise argparse.ArgumentTypeError(f"{flag} must be {bounds.must(unit)}, got {text}")
+        return value
+
+    return parse
+
+
 def spec_options(
     parser: argparse.ArgumentParser,
     names: Sequence[str],
     default_from: str,
-    kinds: dict[str, Callable[[str], Any]] | None = None,
+    declared_in: type | None = None,
 ) -> None:
-    """Options for task settings, derived from their declaration in :class:`metawalker.task.TaskSpec`.
+    """Options for settings, derived from their declaration (:func:`metawalker.task.spec.setting`)
+    in ``declared_in`` (default :class:`metawalker.task.TaskSpec`; ``RunConfig`` for a learning
+    session's own settings).
 
     ``--control-hz`` for ``control_hz`` and so on; every default is ``None``
-    (meaning: ``default_from``, else the declared default, shown in the help).
-    ``kinds`` replaces the derived argparse type of a setting (a command's narrower range).
+    (meaning: ``default_from``, else the declared default, shown in the help). A declared range
+    is the option's: its type refuses a value outside (the help shows the range), its choices
+    are the declared ones.
     """
-    from metawalker.task.rewards import PROBLEMS, WORK_MEASURES
     from metawalker.task.spec import TaskSpec, setting_docs
 
-    docs = setting_docs(TaskSpec)
+    docs = setting_docs(declared_in or TaskSpec)
     for name in names:
         d = docs[name]
         flags = ["--" + name.replace("_", "-"), *_FLAG_ALIASES.get(name, ())]
         unit = f" [{d['unit']}]" if d["unit"] and d["type"] != "str" else ""
-        kind = {"float": positive_float(flags[0]), "int": positive_int(flags[0]), "str": str}[d["type"]]
+        bounds, shown = d["range"], ""
+        extra: dict[str, Any] = {}
         if name == "terrain":
-            kind = terrain_type
-        elif d["type"] == "float" and d["default"] == 0:
-            kind = non_negative_float(flags[0])  # a setting whose default is 0 takes 0
-        extra = {"problem": {"choices": PROBLEMS}, "work_measure": {"choices": WORK_MEASURES}}.get(name, {})
+            kind: Callable[[str], Any] = terrain_type
+        elif d["type"] == "str":
+            kind = str
+            if bounds is not None:
+                extra["choices"] = bounds.choices
+        elif bounds is None:
+            kind = int if d["type"] == "int" else float
+        else:
+            kind = setting_type(flags[0], bounds, d["unit"], bounds.integer)
+            shown = f"; range {bounds.text()}"
         parser.add_argument(
             *flags,
             dest=name,
-            type=(kinds or {}).get(name, kind),
+            type=kind,
             default=None,
-            help=f"{d['doc']}{unit} (default: {default_from}{d['default']})",
+            help=f"{d['doc']}{unit} (default: {default_from}{d['default']}{shown})",
             **extra,
         )
 

@@ -18,6 +18,7 @@ from metawalker.commands.common import (
     seed_count,
     seed_type,
     set_items,
+    setting_type,
     spec_options,
     split_names,
 )
@@ -297,16 +298,19 @@ def register_sweep(sub: Any) -> None:
 
 def register_compare(sub: Any) -> None:
     """The options of ``metawalker compare``."""
-    from metawalker.runs import MAX_MINUTES
+    from metawalker.runs import RunConfig
+    from metawalker.task.spec import setting_docs
 
+    minutes = setting_docs(RunConfig)["minutes"]
     cp = sub.add_parser("compare", help="Q(lambda) beside PPO and SAC on the same robot, rewards and budget")
     cp.add_argument("--problems", default="walk", help="comma-separated problems (default walk)")
     cp.add_argument("--seeds", type=seed_count, default=3, help="seeds 0..N-1 (default 3)")
     cp.add_argument(
         "--minutes",
-        type=positive_float("--minutes", MAX_MINUTES),
+        type=setting_type("--minutes", minutes["range"], minutes["unit"], integer=False),
         default=30.0,
-        help="simulated minutes of learning per run (default 30)",
+        help="simulated minutes of learning per run (default 30, this command's own, not a learning "
+        f"session's; range {minutes['range'].text()})",
     )
     cp.add_argument("--algos", default="qlambda,ppo,sac", help="comma-separated: qlambda, ppo, sac")
     _sweep_args(cp, overrides=False)

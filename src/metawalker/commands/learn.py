@@ -10,9 +10,7 @@ from metawalker.commands.common import (
     UsageError,
     check_rates,
     emit,
-    positive_float,
     run_overrides,
-    seed_type,
     spec_options,
     spec_values,
     task_setting_names,
@@ -28,11 +26,9 @@ def cmd_learn(args: argparse.Namespace) -> int:
 
     if args.out is not None and not args.out.strip():
         raise UsageError("metawalker learn: --out needs a folder, got an empty path")
-    fields: dict[str, Any] = {"minutes": args.minutes} | spec_values(args, task_setting_names())
-    if args.seed is not None:
-        fields["seed"] = args.seed
-    if args.randomize is not None:
-        fields["randomize"] = args.randomize
+    # The session's minutes are the option's or the declared default, never a continued policy's.
+    fields: dict[str, Any] = {"minutes": RunConfig.minutes} | spec_values(args, SESSION_SETTINGS)
+    fields |= spec_values(args, task_setting_names())
     if args.preset is not None:
         fields["preset"] = args.preset
     for key, value in run_overrides(args.set, "learn").items():
@@ -117,31 +113,19 @@ def cmd_learn(args: argparse.Namespace) -> int:
     return 130 if result.summary["interrupted"] else 0
 
 
+SESSION_SETTINGS = ("seed", "minutes", "randomize")
+"""The learning session's own settings (``RunConfig``'s, beyond the task's) with an option of ``learn``."""
+
+
 def register_learn(sub: Any) -> None:
     """The options of ``metawalker learn``."""
-    from metawalker.runs import MAX_MINUTES, PRESETS, RANDOMIZE
+    from metawalker.runs import PRESETS, RunConfig
 
     lp = sub.add_parser("learn", help="learn a controller with Watkins' Q(lambda)")
-    lp.add_argument(
-        "--seed",
-        type=seed_type("--seed"),
-        default=None,
-        help="seed of the weights, exploration and floors (default: the --from policy's, else 0)",
-    )
-    lp.add_argument(
-        "--minutes",
-        type=positive_float("--minutes", MAX_MINUTES),
-        default=60.0,
-        help="simulated minutes of learning (default 60)",
-    )
+    spec_options(lp, ("seed",), "the --from policy's, else ", RunConfig)
+    spec_options(lp, ("minutes",), "", RunConfig)
     lp.add_argument("--force-rate", action="store_true", help="continue a policy at another rate")
-    lp.add_argument(
-        "--randomize",
-        choices=RANDOMIZE,
-        default=None,
-        help="learn on robots drawn anew every learning run (domain randomisation): mix, or one "
-        "perturbation of 'metawalker transfer' (default: the --from policy's, else none: the paper)",
-    )
+    spec_options(lp, ("randomize",), "the --from policy's, else ", RunConfig)
     lp.add_argument(
         "--preset",
         choices=list(PRESETS),

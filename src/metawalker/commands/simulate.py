@@ -136,13 +136,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_model(args: argparse.Namespace) -> int:
     from metawalker.robot.mjcf import SimOptions, build_mjcf
     from metawalker.robot.terrain import parse_terrain
-    from metawalker.task.spec import MAX_TORQUE_NM, require_range
-
-    if args.torque_limit_nm is not None:
-        try:
-            require_range("--torque-limit-nm", args.torque_limit_nm, 0.0, MAX_TORQUE_NM, "N m", low_open=True)
-        except ValueError as exc:
-            raise UsageError(f"metawalker model: {exc}") from None
 
     xml = build_mjcf(
         terrain=args.terrain or parse_terrain("flat"),
@@ -219,7 +212,7 @@ def register_model(sub: Any) -> None:
 
 def register_bench(sub: Any) -> None:
     """The options of ``metawalker bench``."""
-    from metawalker.task.spec import MAX_EPISODE_S, MIN_CONTROL_HZ
+    from metawalker.task.spec import MAX_EPISODE_S
 
     b = sub.add_parser("bench", help="throughput benchmarks, one core")
     b.add_argument(
@@ -233,9 +226,7 @@ def register_bench(sub: Any) -> None:
         default=None,
         help="simulated seconds measured (default: sim 20, learn 600)",
     )
-    spec_options(
-        b, ("control_hz",), "", {"control_hz": positive_float("--control-hz", 1000.0, MIN_CONTROL_HZ)}
-    )
+    spec_options(b, ("control_hz",), "")
     b.add_argument(
         "--pairs",
         type=int_at_least("--pairs", 1, 1000),

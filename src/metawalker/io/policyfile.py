@@ -521,12 +521,11 @@ def check_arrays(meta: dict[str, Any], data: dict[str, np.ndarray]) -> None:
         raise ValueError("config is not a table")
     learner = from_dict(LearnerParams, config.get("learner", {}), "policy.config.learner")
     tiles = from_dict(TileCodingConfig, config.get("tiles", {}), "policy.config.tiles")
-    limit = config.get("torque_limit_nm", 8.0)
-    if not (isinstance(limit, int | float) and 0 < limit <= 100):
-        raise ValueError(f"config.torque_limit_nm must be in (0, 100] N m, got {limit!r}")
-    for name, (high, unit) in GAIT_SETTINGS.items():
+    declared = setting_docs(TaskSpec)
+    limit = config.get("torque_limit_nm", TaskSpec.torque_limit_nm)
+    for name in ("torque_limit_nm", *GAIT_SETTINGS):
         if name in config:
-            require_range(f"config.{name}", config[name], 0.0, high, unit)
+            declared[name]["range"].check(f"config.{name}", config[name], declared[name]["unit"])
     actions = data["actions"]
     if actions.shape != (learner.n_actions,):
         raise ValueError(f"{actions.size} actions, config.learner.n_actions is {learner.n_actions}")

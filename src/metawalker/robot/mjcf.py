@@ -56,6 +56,10 @@ FOOT_GEOMS = FOOT_SENSORS
 
 DEFAULT_PHYSICS_DT_S = 0.0005
 """Default MuJoCo time step (s): small enough for the 1.25 ms contact (see ``docs/model.md``)."""
+MIN_PHYSICS_DT_S = 1e-5
+"""The shortest physics step (s) taken."""
+MAX_PHYSICS_DT_S = 0.01
+"""The longest physics step (s) taken."""
 
 
 @dataclass(frozen=True)
@@ -72,8 +76,10 @@ class SimOptions:
     cone: str = "pyramidal"
 
     def __post_init__(self) -> None:
-        if not (1e-5 <= self.physics_dt_s <= 0.01):
-            raise ValueError(f"physics_dt_s must be in [1e-5, 0.01] s, got {self.physics_dt_s}")
+        if not (MIN_PHYSICS_DT_S <= self.physics_dt_s <= MAX_PHYSICS_DT_S):
+            raise ValueError(
+                f"physics_dt_s must be in [{MIN_PHYSICS_DT_S:g}, {MAX_PHYSICS_DT_S:g}] s, got {self.physics_dt_s}"
+            )
         if self.integrator not in ("Euler", "implicit", "implicitfast", "RK4"):
             raise ValueError(f"unknown integrator {self.integrator!r}")
         if self.cone not in ("pyramidal", "elliptic"):
