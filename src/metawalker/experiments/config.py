@@ -11,7 +11,7 @@ An experiment file has one ``[experiment]`` table and optional ``[run]``,
     minutes = 60.0
 
     [run]                        # any RunConfig field, for every run
-    control_hz = 25.0
+    terrain = "tiles:1"
 
     [quick]                      # replaces [experiment] keys under --quick
     seeds = 4

@@ -233,7 +233,9 @@ LINK_CONDITIONS = ("nominal", "delay", "masses", "inertias", "ankle_stiffness", 
 """The conditions :func:`evaluate_on_link` runs (at the mix's default magnitudes)."""
 
 
-def pd_policy(gains: PDGains, *, control_hz: float = 25.0, physics_dt_s: float | None = None) -> Policy:
+def pd_policy(
+    gains: PDGains, *, control_hz: float = TaskSpec.control_hz, physics_dt_s: float | None = None
+) -> Policy:
     """Meta's PD with ``gains`` as a policy the on-board runtime runs tick by tick.
 
     It is a residual on that PD with every weight 0: its greedy offset is the first, 0 N m, so
