@@ -82,9 +82,7 @@ def main() -> None:
         program = build_robot_program(policy, Path(tmp), learning=True)
         cpu = controller_core() if args.sched_fifo else None
         state = Path(tmp) / "robot.state"
-        process = CControllerProcess(
-            program, state, realtime_priority=args.sched_fifo, cpu=cpu, poll=cpu is not None
-        )
+        process = CControllerProcess(program, state, realtime_priority=args.sched_fifo, cpu=cpu)
         before = cpu_times_s()
         steal: list[tuple[int, float]] = []  # (tick, the controller core's steal so far, s)
 

@@ -249,7 +249,7 @@ def _onboard_c(args: argparse.Namespace, policy: Any, link: Any, on_second: Any)
         state = Path(tmp) / "robot.state"
         fifo = args.realtime and args.sched_fifo
         core = controller_core() if fifo else None
-        process = CControllerProcess(program, state, realtime_priority=fifo, cpu=core, poll=core is not None)
+        process = CControllerProcess(program, state, realtime_priority=fifo, cpu=core)
         try:
             report = run_c_loop(
                 link,
@@ -362,7 +362,7 @@ def register_onboard(sub: Any) -> None:
         "--sched-fifo",
         action="store_true",
         help="with --runtime c and --realtime: the simulator and the controller under SCHED_FIFO where "
-        "permitted, the controller on a core of its own, polling the bus",
+        "permitted, the controller on a core of its own",
     )
     ob.add_argument("--json", action="store_true", help="print one JSON object (live lines go to stderr)")
     ob.set_defaults(func=cmd_onboard)

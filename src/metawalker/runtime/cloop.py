@@ -117,8 +117,6 @@ class CControllerProcess:
     :param state_out: where the process writes what it learned on :meth:`save`.
     :param cpu: pin the process to this core (``None``: leave it).
     :param realtime_priority: ask for ``SCHED_FIFO`` (granted only where the machine permits).
-    :param poll: the process polls the bus instead of sleeping between requests (``--poll``:
-        for a process with a core of its own, whose caches then stay warm).
     """
 
     def __init__(
@@ -128,10 +126,8 @@ class CControllerProcess:
         *,
         cpu: int | None = None,
         realtime_priority: bool = False,
-        poll: bool = False,
     ) -> None:
-        args = [str(program), *(["--poll"] if poll else [])]
-        args += [str(state_out)] if state_out is not None else []
+        args = [str(program)] + ([str(state_out)] if state_out is not None else [])
         self._proc = subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0)
         self._out = self._proc.stdout.fileno()
         self._in = self._proc.stdin.fileno()
@@ -151,8 +147,6 @@ class CControllerProcess:
                 self.scheduling = "default (SCHED_FIFO not permitted)"
         if cpu is not None:
             self.scheduling += f", core {cpu}"
-        if poll:
-            self.scheduling += ", polling"
 
     def huge_pages_kib(self) -> int | None:
         """The process's memory in transparent huge pages (KiB, ``AnonHugePages`` of

@@ -1,7 +1,7 @@
 /*
  * metawalker_robot: the exported controller as the robot's own process, on a byte bus.
  *
- *   metawalker_robot [--poll] [STATE_OUT]
+ *   metawalker_robot [STATE_OUT]
  *
  * Reads fixed-size requests on standard input and answers each on standard output (pipes,
  * a socket or a serial line: the robot's bus), one request per hardware tick. This file is
@@ -25,10 +25,6 @@
  * CLOCK_MONOTONIC: the clock of Python's time.monotonic on Linux) and the compute's CPU time
  * (ns, CLOCK_THREAD_CPUTIME_ID: without the time the process was preempted).
  *
- * --poll: wait for a request by polling the bus (a non-blocking read, over and over) instead of
- * sleeping in read(): for a controller with a core of its own, which then never idles (an idle
- * core's caches go cold, and a virtual machine's idle core may be given to another guest).
- *
  * At start the process asks for the learned weight table in huge pages (madvise MADV_HUGEPAGE,
  * Linux, where transparent huge pages are enabled: on 4 KiB pages every read of the hashed
  * table is a page walk, which a virtual machine makes several memory reads long), then locks
@@ -44,8 +40,6 @@
 #include <stdint.h>
 #include <stdio.h>
 #include <string.h>
-#include <errno.h>
-#include <fcntl.h>
 #include <sys/mman.h>
 #include <time.h>
 #include <unistd.h>
@@ -55,16 +49,12 @@
 #define REQUEST_BYTES 120
 #define REPLY_BYTES 72
 
-/* Read (writing = 0) or write n bytes on the bus; 0 when all went through. A non-blocking bus
- * (--poll) is read again until the bytes come. */
+/* Read (writing = 0) or write n bytes on the bus; 0 when all went through. */
 static int transfer(unsigned char *buf, size_t n, int writing)
 {
     size_t done = 0;
     while (done < n) {
         ssize_t k = writing ? write(1, buf + done, n - done) : read(0, buf + done, n - done);
-        if (k < 0 && !writing && (errno == EAGAIN || errno == EWOULDBLOCK)) {
-            continue;
-        }
         if (k <= 0) {
             return 1;
         }
@@ -109,8 +99,7 @@ int main(int argc, char **argv)
 {
     static mw_controller c;
     unsigned char req[REQUEST_BYTES], rep[REPLY_BYTES];
-    const int poll = argc > 1 && strcmp(argv[1], "--poll") == 0;
-    const char *state_out = argc > 1 + poll ? argv[1 + poll] : NULL;
+    const char *state_out = argc > 1 ? argv[1] : NULL;
     mw_command cmd;
     memset(&cmd, 0, sizeof cmd);
 #if MW_LEARNING
@@ -118,10 +107,6 @@ int main(int argc, char **argv)
     mw_init(&c);
 #endif
     (void)mlockall(MCL_CURRENT | MCL_FUTURE); /* best effort: refused without the privilege */
-    if (poll && fcntl(0, F_SETFL, fcntl(0, F_GETFL) | O_NONBLOCK) != 0) {
-        fprintf(stderr, "metawalker_robot: cannot poll the bus (fcntl O_NONBLOCK)\n");
-        return 1;
-    }
     while (transfer(req, sizeof req, 0) == 0) {
         uint32_t op, seq;
         double x[14], t0, cpu0, compute, cpu, reward = 0.0, work, sent;
