@@ -400,9 +400,15 @@ def versus_pd(row: dict[str, Any]) -> str:
     ci, pd_ci = judged.get("learned_mean_ci"), judged.get("pd_ci")
     if ci is None or pd_ci is None or ci[2] < MIN_VERDICT_N:
         return "undecided"
-    if ci[0] > pd_ci[1]:
+    return intervals_order((ci[0], ci[1]), (pd_ci[0], pd_ci[1]))
+
+
+def intervals_order(ours: tuple[float, float], theirs: tuple[float, float]) -> str:
+    """Two intervals (low, high): ``better`` when ours lies wholly above theirs, ``worse`` when
+    wholly below, else ``overlap``."""
+    if ours[0] > theirs[1]:
         return "better"
-    if ci[1] < pd_ci[0]:
+    if ours[1] < theirs[0]:
         return "worse"
     return "overlap"
 

@@ -35,7 +35,7 @@ from metawalker.experiments.heights import (
     pd_key,
     walk_ends,
 )
-from metawalker.report.analysis import MIN_VERDICT_N, load_runs
+from metawalker.report.analysis import MIN_VERDICT_N, intervals_order, load_runs
 from metawalker.report.stats import Interval, two_way_bootstrap_interval, wilson_interval
 
 
@@ -205,11 +205,7 @@ def intervals_verdict(learned: list[float], other: list[float], seeds: int) -> s
     :data:`metawalker.report.analysis.MIN_VERDICT_N` seeds)."""
     if seeds < MIN_VERDICT_N:
         return "undecided"
-    if learned[1] > other[2]:
-        return "better"
-    if learned[2] < other[1]:
-        return "worse"
-    return "overlap"
+    return intervals_order((learned[1], learned[2]), (other[1], other[2]))
 
 
 __all__ = [

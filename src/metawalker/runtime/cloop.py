@@ -341,8 +341,9 @@ def run_c_loop(
     """
     granted = realtime_scheduling() if sched_fifo else "default"
     affinity = os.sched_getaffinity(0) if sched_fifo and process.cpu is not None else None
-    if affinity is not None and affinity - {process.cpu}:
-        os.sched_setaffinity(0, affinity - {process.cpu})
+    others = affinity - {process.cpu} if affinity is not None else None
+    if others:
+        os.sched_setaffinity(0, others)
     try:
         report = _run(link, process, seconds, realtime, restart_after_end, on_second, mass_kg)
     finally:
