@@ -251,6 +251,7 @@ OTHER_VALUES = {
     "torque_limit_nm": 6.0,
     "knee_release_delay_s": 0.05,
     "min_step_length_m": 0.2,
+    "motor_lag_ms": 8.0,
     "problem": "cot",
     "terrain": "tiles:1:0",
     "walk_footstep_reward": 5.0,

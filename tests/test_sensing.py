@@ -135,7 +135,7 @@ def test_the_transfer_through_the_link_with_exact_sensing_is_the_simulators() ->
 def test_the_link_refuses_what_it_does_not_model() -> None:
     policy = load_policy(RESIDUAL)
     settings = TransferSettings(episodes=1, conditions=("nominal", "mix"))
-    with pytest.raises(ValueError, match=r"condition 'mix' perturbs .*motor_lag_ms"):
+    with pytest.raises(ValueError, match=r"condition 'mix' perturbs .*torque_ripple"):
         evaluate_on_link(policy, policy_spec(policy), settings, Sensing(4096))
 
 

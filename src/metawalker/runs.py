@@ -40,7 +40,6 @@ from metawalker.io.policyfile import Policy, save_policy
 from metawalker.learning.qlambda import LearnerParams, LearningController, QLambdaAgent, WeightInit
 from metawalker.learning.tilecoding import TileCoder, TileCodingConfig
 from metawalker.robot.logic import GaitLogic
-from metawalker.robot.mjcf import SimOptions
 from metawalker.robot.terrain import TileTerrain, parse_terrain
 from metawalker.sim.machine import run_platform
 from metawalker.sim.walker import Walker
@@ -122,6 +121,7 @@ RANDOMIZE = ("none", *(c for c in CONDITIONS if c != "nominal"))
 
 OMITTED_AT_DEFAULT = {
     "randomize": "none",
+    "motor_lag_ms": 0.0,
     **{name: getattr(GaitLogic, name) for name in GAIT_SETTINGS},
     **RESIDUAL_DEFAULTS,
 }
@@ -348,13 +348,7 @@ class LearnResult:
 
 def make_walker(config: TaskSpec, terrain: str | None = None) -> Walker:
     """The Walker of a task (on ``terrain`` instead of the task's own, if given)."""
-    return Walker(
-        terrain=parse_terrain(terrain or config.terrain),
-        control_hz=config.control_hz,
-        physics=SimOptions(physics_dt_s=config.physics_dt_s),
-        hip_torque_limit_nm=config.torque_limit_nm,
-        gait=config.gait(),
-    )
+    return config.walker(parse_terrain(terrain or config.terrain))
 
 
 def make_episode(config: TaskSpec, terrain: str | None = None, *, scheme: bool = True) -> Episode:

@@ -140,6 +140,7 @@ def _heights_settings(args: argparse.Namespace) -> Any:
         "--eval-seed": args.eval_seed is not None,
         "--pd": bool(args.pd),
         "--max-footsteps": args.max_footsteps is not None,
+        "--motor-lag-ms": args.motor_lag_ms is not None,
         "--experiment": bool(args.experiment),
     }
     if args.heights is None:
@@ -157,6 +158,7 @@ def _heights_settings(args: argparse.Namespace) -> Any:
             pds=tuple(args.pd),
             cap=SUCCESS_AT if args.max_footsteps is None else args.max_footsteps,
             experiments=tuple(args.experiment),
+            motor_lag_ms=0.0 if args.motor_lag_ms is None else args.motor_lag_ms,
         )
     except ValueError as exc:
         raise UsageError(f"metawalker report: {exc}") from None
@@ -359,8 +361,9 @@ def register_report(sub: Any) -> None:
         metavar="KP,KD,REF",
         help="Meta's PD with these gains too (N m/rad, N m s/rad, rad; repeatable)",
     )
-    # The study's walks end at this footstep limit (16 to 1000, checked with the other settings).
-    spec_options(study, ["max_footsteps"], default_from="")
+    # The study's walks end at this footstep limit (16 to 1000, checked with the other settings), and
+    # every controller walks with this motor lag (the actuator as the paper gives it: 8 ms).
+    spec_options(study, ["max_footsteps", "motor_lag_ms"], default_from="")
     study.add_argument(
         "--experiment",
         action="append",

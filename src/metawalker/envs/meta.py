@@ -12,9 +12,8 @@ import numpy as np
 from gymnasium import spaces
 
 from metawalker.robot.logic import STATE_LAYOUT
-from metawalker.robot.mjcf import SimOptions
 from metawalker.robot.terrain import Terrain, TileTerrain, parse_terrain
-from metawalker.sim.walker import PAPER_INITIAL, InitialCondition, Walker
+from metawalker.sim.walker import PAPER_INITIAL, InitialCondition
 from metawalker.task.episode import Episode
 from metawalker.task.rewards import REWARD_PARTS
 from metawalker.task.spec import Outcome, TaskSpec, setting_docs
@@ -228,13 +227,7 @@ class MetaEnv(gym.Env[np.ndarray, np.ndarray]):
         self.symmetric = observation == "symmetric"
         self.reset_noise_scale = reset_noise_scale
         self.render_mode = render_mode
-        self.walker = Walker(
-            terrain=floor,
-            control_hz=self.task.control_hz,
-            physics=SimOptions(physics_dt_s=self.task.physics_dt_s),
-            hip_torque_limit_nm=self.task.torque_limit_nm,
-            gait=self.task.gait(),
-        )
+        self.walker = self.task.walker(floor)
         self.episode = Episode(self.walker, self.task, self.task.scheme())
         self.scheme = self.episode.scheme
         self.metadata = dict(self.metadata, render_fps=self.task.control_hz)

@@ -6,12 +6,14 @@ on the first ``floors`` evaluation floors of ``eval_seed`` at every height of a
 list, beside Meta's PD with its default gains and with other gains, on the
 very same floors; with a footstep cap above 16 the walks go on (the mean
 first-passage time, footsteps to a fall). The outcomes are kept in
-``OUT/heights-floors<N>-seed<S>[-cap<C>]/``: ``<run_id>-<h>cm.json`` for a
+``OUT/heights-floors<N>-seed<S>[-cap<C>][-lag<L>ms]/``: ``<run_id>-<h>cm.json`` for a
 learned walker, with its policy file's SHA-256 (walked again when that
 changes), and ``pd_<kp>_<kd>_<ref>-<h>cm.json`` for a PD. A walk the verdict
 floors already made (``OUT/floors<N>-seed<S>/``,
 :mod:`metawalker.experiments.floors` and ``scripts/more_floors.py``) at the
-same height, seed and cap is read from there instead of walked again.
+same height, seed, cap and actuator is read from there instead of walked again. With a motor lag
+(the actuator as the paper gives it: ``--motor-lag-ms 8``) every controller of the study, learned
+or PD, walks with that lag, whatever it learned with.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from metawalker.experiments.transfer import file_sha256
 from metawalker.io.files import read_json, write_json_atomic
 from metawalker.io.policyfile import load_policy
 from metawalker.runs import RunConfig
-from metawalker.task.spec import Outcome
+from metawalker.task.spec import MAX_LAG_MS, Outcome
 
 META_PD = PDGains()
 """Meta's PD with its default gains: always walked beside the learned walkers."""
@@ -43,7 +45,7 @@ MAX_HEIGHT_CM = 5.0
 SECONDS_PER_FOOTSTEP = 1.2
 """A capped walk's time limit per footstep of its cap (s): Meta's gaits take 0.55-0.9 s a footstep."""
 
-_FOLDER = re.compile(r"heights-floors(\d+)-seed(\d+)(?:-cap(\d+))?")
+_FOLDER = re.compile(r"heights-floors(\d+)-seed(\d+)(?:-cap(\d+))?(?:-lag([0-9.]+)ms)?")
 _PD_FILE = re.compile(r"pd_([^_]+)_([^_]+)_([^_]+)-(.+)cm\.json")
 
 
@@ -62,6 +64,7 @@ class HeightsSettings:
     :param pds: PD gains walked beside Meta's default PD (which is always walked, first).
     :param cap: footsteps a walk may go to (16: success only; more: the first-passage time).
     :param experiments: the experiments whose walkers to walk (empty: every one that qualifies).
+    :param motor_lag_ms: the actuator's lag every controller walks with (ms; 0: the ideal torque).
     """
 
     heights_cm: tuple[float, ...]
@@ -70,6 +73,7 @@ class HeightsSettings:
     pds: tuple[PDGains, ...] = ()
     cap: int = SUCCESS_AT
     experiments: tuple[str, ...] = field(default=())
+    motor_lag_ms: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.heights_cm:
@@ -80,6 +84,8 @@ class HeightsSettings:
             raise ValueError(f"--floors must be in [1, {MAX_EVAL_FLOORS}], got {self.floors}")
         if not SUCCESS_AT <= self.cap <= MAX_CAP:
             raise ValueError(f"--max-footsteps must be in [{SUCCESS_AT}, {MAX_CAP}], got {self.cap}")
+        if not 0 <= self.motor_lag_ms <= MAX_LAG_MS:
+            raise ValueError(f"--motor-lag-ms must be in [0, {MAX_LAG_MS:g}], got {self.motor_lag_ms:g}")
 
     @property
     def all_pds(self) -> list[PDGains]:
@@ -92,21 +98,32 @@ class HeightsSettings:
 
     def folder(self, out: Path) -> Path:
         """Where results folder ``out`` keeps this study's outcomes."""
-        return heights_folder(out, self.floors, self.eval_seed, self.cap)
+        return heights_folder(out, self.floors, self.eval_seed, self.cap, self.motor_lag_ms)
 
 
-def heights_folder(out: Path, floors: int, eval_seed: int, cap: int = SUCCESS_AT) -> Path:
-    """``OUT/heights-floors<N>-seed<S>``, with ``-cap<C>`` when walks go past 16 footsteps."""
+def heights_folder(
+    out: Path, floors: int, eval_seed: int, cap: int = SUCCESS_AT, motor_lag_ms: float = 0.0
+) -> Path:
+    """``OUT/heights-floors<N>-seed<S>``, with ``-cap<C>`` when walks go past 16 footsteps and
+    ``-lag<L>ms`` when they walk with a motor lag."""
     suffix = "" if cap == SUCCESS_AT else f"-cap{cap}"
+    suffix += f"-lag{motor_lag_ms:g}ms" if motor_lag_ms else ""
     return Path(out) / f"heights-floors{floors}-seed{eval_seed}{suffix}"
 
 
-def parse_heights_folder(name: str) -> tuple[int, int, int] | None:
-    """``(floors, eval_seed, cap)`` of a folder named by :func:`heights_folder`, or ``None``."""
+def parse_heights_folder(name: str) -> tuple[int, int, int, float] | None:
+    """``(floors, eval_seed, cap, motor_lag_ms)`` of a folder named by :func:`heights_folder`,
+    or ``None``."""
     m = _FOLDER.fullmatch(name)
     if m is None:
         return None
-    return int(m[1]), int(m[2]), int(m[3]) if m[3] else SUCCESS_AT
+    try:
+        lag = float(m[4]) if m[4] else 0.0
+    except ValueError:
+        return None
+    if heights_folder(Path(), int(m[1]), int(m[2]), int(m[3]) if m[3] else SUCCESS_AT, lag).name != name:
+        return None
+    return int(m[1]), int(m[2]), int(m[3]) if m[3] else SUCCESS_AT, lag
 
 
 def kept_names(folder: Path, run_ids: list[str]) -> tuple[set[float], dict[str, PDGains], set[float]]:
@@ -156,6 +173,7 @@ class HeightWalk:
     cap: int
     path: Path
     also: Path
+    motor_lag_ms: float = 0.0
 
 
 def height_walks(out: Path, walkers: dict[int, str], settings: HeightsSettings) -> list[HeightWalk]:
@@ -163,17 +181,17 @@ def height_walks(out: Path, walkers: dict[int, str], settings: HeightsSettings) 
     (``walkers``: run id by learning seed) in seed order, then the PDs of ``settings.all_pds``."""
     out = Path(out)
     keep, other = settings.folder(out), out / f"floors{settings.floors}-seed{settings.eval_seed}"
-    n, seed, cap = settings.floors, settings.eval_seed, settings.cap
+    n, seed, cap, lag = settings.floors, settings.eval_seed, settings.cap, settings.motor_lag_ms
     jobs = []
     for h in settings.heights_cm:
         for s, run_id in sorted(walkers.items()):
             policy = out / "runs" / run_id / "policy.npz"
             path, also = keep / f"{run_id}-{h:g}cm.json", other / f"{run_id}.json"
-            jobs.append(HeightWalk(f"seed{s}", policy, None, h, n, seed, cap, path, also))
+            jobs.append(HeightWalk(f"seed{s}", policy, None, h, n, seed, cap, path, also, lag))
         for g in settings.all_pds:
             also = other / f"pd-{g.kp_nm_per_rad:g}-{g.kd_nms_per_rad:g}-{g.reference_rad:g}-{h:g}.json"
             path = keep / f"{pd_key(g)}-{h:g}cm.json"
-            jobs.append(HeightWalk(pd_key(g), None, g, h, n, seed, cap, path, also))
+            jobs.append(HeightWalk(pd_key(g), None, g, h, n, seed, cap, path, also, lag))
     return jobs
 
 
@@ -191,6 +209,7 @@ def kept_walk(job: HeightWalk) -> dict[str, Any] | None:
                 and int(kept["eval_seed"]) == job.eval_seed
             )
             capped = int(kept.get("max_footsteps", SUCCESS_AT)) == job.cap
+            same = same and float(kept.get("motor_lag_ms", 0.0)) == job.motor_lag_ms
             if same and capped and len(kept["runs"]) == job.floors and kept.get("policy_sha256") == digest:
                 return kept
         except (OSError, ValueError, KeyError, TypeError):
@@ -211,7 +230,8 @@ def walk(job: HeightWalk) -> dict[str, Any]:
     else:
         controller, config = PDController(job.gains), RunConfig()
     timeout = max(config.episode_timeout_s, SECONDS_PER_FOOTSTEP * job.cap)
-    config = RunConfig.from_dict(config.to_dict() | {"max_footsteps": job.cap, "episode_timeout_s": timeout})
+    limits = {"max_footsteps": job.cap, "episode_timeout_s": timeout, "motor_lag_ms": job.motor_lag_ms}
+    config = RunConfig.from_dict(config.to_dict() | limits)
     ev = evaluate_on_floors(controller, config, job.height_cm / 100.0, job.floors, job.eval_seed)
     ev |= {"controller": job.key, "policy_sha256": digest, "max_footsteps": job.cap}
     if job.gains is not None:

@@ -116,7 +116,10 @@ def evaluate_on_floors(
                 "cost_of_transport": s.cost_of_transport,
             }
         )
-    return floors_result(height_m, seed, results, config.max_footsteps)
+    record = floors_result(height_m, seed, results, config.max_footsteps)
+    if config.motor_lag_ms:
+        record["motor_lag_ms"] = config.motor_lag_ms  # walked with the actuator's lag
+    return record
 
 
 def floors_result(

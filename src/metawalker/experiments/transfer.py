@@ -43,6 +43,7 @@ from metawalker.runs import RunConfig, make_coder
 from metawalker.runtime.link import run_loop
 from metawalker.runtime.onboard import OnboardController
 from metawalker.sim.link import SimLink
+from metawalker.sim.walker import Actuation
 from metawalker.task.episode import Controller
 from metawalker.task.perturbations import CONDITIONS, MIX, Perturbations, PerturbedEpisodes, condition
 from metawalker.task.spec import MAX_EPISODE_S, MAX_FOOTSTEPS, Outcome, TaskSpec, require_range
@@ -220,7 +221,6 @@ def evaluate(
 
 
 LINK_UNMODELLED = {
-    "motor_lag_ms": (0.0, 0.0),
     "torque_ripple": 0.0,
     "angle_noise_rad": 0.0,
     "rate_noise_rps": 0.0,
@@ -229,7 +229,16 @@ LINK_UNMODELLED = {
 """What the robot link does not model (its sensing replaces the quantisation), at the values that are off."""
 
 
-LINK_CONDITIONS = ("nominal", "delay", "masses", "inertias", "ankle_stiffness", "friction", "tiles")
+LINK_CONDITIONS = (
+    "nominal",
+    "delay",
+    "motor_lag",
+    "masses",
+    "inertias",
+    "ankle_stiffness",
+    "friction",
+    "tiles",
+)
 """The conditions :func:`evaluate_on_link` runs (at the mix's default magnitudes)."""
 
 
@@ -275,8 +284,8 @@ def evaluate_on_link(
     tick by tick, seeing its joints through ``sensing``; the result as :func:`evaluate`'s.
 
     Each condition's robots and floors are drawn as :func:`evaluate` draws them (the same
-    seeds); the link models the delay, and the masses, inertias, ankle springs, friction and
-    tiles through the drawn robot, not the motor's lag, the torque ripple or Gaussian noise
+    seeds); the link models the delay and the motor's lag, and the masses, inertias, ankle springs,
+    friction and tiles through the drawn robot, not the torque ripple or Gaussian noise
     (``ValueError`` naming the condition). With exact sensing the walks are the simulator's.
     """
     check_link_conditions(settings)
@@ -289,7 +298,7 @@ def evaluate_on_link(
             draw_rng, _ = episode_generators(settings.seed, cond, k)
             draw = robots.draw(draw_rng)
             walker = robots.episode(draw).walker
-            walker.set_actuation(None)
+            walker.set_actuation(Actuation(lag_s=draw.lag_s) if draw.lag_s else None)  # the link's delay
             link = SimLink(walker, delay_steps=draw.delay_steps, sensing=sensing)
             controller = OnboardController(policy, episode_limits=True)
             controller.rules = EndRules.of(

@@ -165,8 +165,9 @@ def kept_study(out: Path, experiment: str, walkers: dict[int, str], settings: He
 
 def kept_studies(out: Path, experiment: str, walkers: dict[int, str]) -> list[Study]:
     """Every heights study of ``walkers`` that results folder ``out`` holds: each
-    ``heights-floors<N>-seed<S>[-cap<C>]/`` folder with a file of one of them, its heights and PDs
-    read from the file names (Meta's PD always), studies of 16 footsteps first."""
+    ``heights-floors<N>-seed<S>[-cap<C>][-lag<L>ms]/`` folder with a file of one of them, its heights
+    and PDs read from the file names (Meta's PD always), the ideal motor's and 16-footstep studies
+    first."""
     found = []
     for folder in Path(out).glob("heights-floors*-seed*"):
         parsed = parse_heights_folder(folder.name)
@@ -175,14 +176,15 @@ def kept_studies(out: Path, experiment: str, walkers: dict[int, str]) -> list[St
         walker_heights, pds, pd_heights = kept_names(folder, list(walkers.values()))
         if not walker_heights:
             continue
-        floors, seed, cap = parsed
+        floors, seed, cap, lag = parsed
         others = tuple(g for _, g in sorted(pds.items()) if g != META_PD)
+        heights = tuple(sorted(walker_heights | pd_heights))
         try:
-            settings = HeightsSettings(tuple(sorted(walker_heights | pd_heights)), floors, seed, others, cap)
+            settings = HeightsSettings(heights, floors, seed, others, cap, motor_lag_ms=lag)
         except ValueError:
             continue
         found.append(settings)
-    found.sort(key=lambda s: (s.cap, s.floors, s.eval_seed))
+    found.sort(key=lambda s: (s.motor_lag_ms, s.cap, s.floors, s.eval_seed))
     return [kept_study(out, experiment, walkers, s) for s in found]
 
 

@@ -663,15 +663,18 @@ def _success_table(rep: _Report, study: beyond.Study) -> None:
         *(f"{_gains(g)}, {s.floors} floors" for g in pds),
         *(f"learned - {_gains(g)}, paired" for g in pds),
     ]
+    lag = f", every controller with a {s.motor_lag_ms:g} ms motor lag" if s.motor_lag_ms else ""
+    if lag:
+        rep.add(f"With the actuator's lag: every controller walks with a {s.motor_lag_ms:g} ms motor lag.")
     rep.add(_table(header, table))
     rep.figure(
         plots.heights_plot(
             rows,
             {"learned": f"{rep.experiment} ({seeds} seeds)"} | {pd_key(g): _gains(g) for g in pds},
-            rep.figure_path("beyond_heights"),
+            rep.figure_path("beyond_heights" + (f"_lag{s.motor_lag_ms:g}ms" if s.motor_lag_ms else "")),
         ),
         f"Success (16 footsteps) against tile height on the first {s.floors} evaluation floors of seed "
-        f"{s.eval_seed}: the learned walkers (mean over seeds) and the PDs on the same floors, 95 % "
+        f"{s.eval_seed}{lag}: the learned walkers (mean over seeds) and the PDs on the same floors, 95 % "
         "intervals.",
     )
 
@@ -704,7 +707,9 @@ def _first_passage_table(rep: _Report, study: beyond.Study) -> None:
             )
     rep.add(
         f"\nBeyond 16 footsteps: footsteps to a fall on the first {s.floors} evaluation floors of seed "
-        f"{s.eval_seed}, walks capped at {s.cap} footsteps:\n"
+        f"{s.eval_seed}, walks capped at {s.cap} footsteps"
+        + (f", every controller with a {s.motor_lag_ms:g} ms motor lag" if s.motor_lag_ms else "")
+        + ":\n"
     )
     rep.add(
         _table(
@@ -735,6 +740,8 @@ def _command(s: HeightsSettings, heights: list[float]) -> str:
     text += "".join(f" --pd {g.kp_nm_per_rad:g},{g.kd_nms_per_rad:g},{g.reference_rad:g}" for g in s.pds)
     if s.cap != SUCCESS_AT:
         text += f" --max-footsteps {s.cap}"
+    if s.motor_lag_ms:
+        text += f" --motor-lag-ms {s.motor_lag_ms:g}"
     return text
 
 
@@ -754,11 +761,13 @@ def _beyond(rep: _Report, manifest: dict[str, Any], corrupt: dict[str, list[str]
         "paper's learner has none), at tile heights other than they learned on: each finished learned "
         "walker walks greedily on the first N evaluation floors of a seed at every height of a study, "
         "beside Meta's PD with its default gains and with other gains, on the same floors. `metawalker "
-        "report DIR --heights H [H ...] [--floors N] [--pd KP,KD,REF ...] [--max-footsteps C]` walks "
-        "what a study misses and keeps it in `heights-floors<N>-seed<S>[-cap<C>]/`; every study kept "
-        "there is shown. Brackets: 95 % intervals (a bootstrap over the learned seeds and the floors "
-        "for the learned mean; Wilson over the floors for a PD; the same bootstrap, paired on the "
-        "floors, for learned - PD). Learned - PD: better or worse when its interval excludes 0, level "
+        "report DIR --heights H [H ...] [--floors N] [--pd KP,KD,REF ...] [--max-footsteps C] "
+        "[--motor-lag-ms L]` walks what a study misses and keeps it in "
+        "`heights-floors<N>-seed<S>[-cap<C>][-lag<L>ms]/` (with a lag every controller walks with it); "
+        "every study kept there is shown. Brackets: 95 % intervals (a bootstrap over the learned seeds "
+        "and the floors for the learned mean; Wilson over the floors for a PD; the same bootstrap, "
+        "paired on the floors, for learned - PD). Learned - PD: better or worse when its interval "
+        "excludes 0, level "
         f"when it holds 0, undecided with fewer than {analysis.MIN_VERDICT_N} learned seeds: a preset "
         "beats a PD only where it is better."
     )
@@ -787,6 +796,7 @@ def _beyond(rep: _Report, manifest: dict[str, Any], corrupt: dict[str, list[str]
                     "rows": study.rows,
                     "missing_heights_cm": study.missing,
                 }
+                | ({"motor_lag_ms": s.motor_lag_ms} if s.motor_lag_ms else {})
             )
         rep.put("beyond_heights", kept)
 

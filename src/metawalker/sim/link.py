@@ -75,6 +75,10 @@ class SimLink:
         angle (rad) and every rate (rad/s) that :meth:`read` returns (>= 0).
     :param seed: seed of the noise stream.
     :param sensing: how the robot senses its joints (default: exactly, with an inclinometer).
+
+    The walker's motor model (:meth:`Walker.set_actuation`) may hold a lag (the actuator's
+    first-order lag, integrated as the Walker's kernel integrates it, so that a walk on the link
+    is the simulator's); the delay is the link's own (``delay_steps``).
     """
 
     def __init__(
@@ -91,6 +95,15 @@ class SimLink:
             raise ValueError(f"the delay must be a whole number of physics steps >= 0, got {delay_steps!r}")
         if not (math.isfinite(noise_sigma) and noise_sigma >= 0):
             raise ValueError(f"the sensor noise must be >= 0, got {noise_sigma!r}")
+        actuation = walker.actuation
+        if actuation is not None and (actuation.delay_steps or actuation.pd_angle_quantum_rad):
+            raise ValueError(
+                "the link models the motor's lag only: give the delay as delay_steps and sensing as "
+                f"sensing, not in the walker's actuation ({actuation})"
+            )
+        lag_s = actuation.lag_s if actuation is not None else 0.0
+        self._alpha = -math.expm1(-float(walker.physics.physics_dt_s) / lag_s) if lag_s else 1.0
+        self._lagged = 0.0
         self.walker = walker
         self.initial = initial
         self.delay_steps = delay_steps
@@ -149,6 +162,7 @@ class SimLink:
         self.walker.data.ctrl[0] = 0.0
         self._pending.clear()
         self._applied = _HOLD
+        self._lagged = 0.0
         self.ticks = 0
         self.fault = None
         self.floor_ended = False
@@ -176,7 +190,11 @@ class SimLink:
             return
         tau, left, right = self._applied
         limit, eq = self._limit, self._eq
-        self._ctrl[0] = limit if tau > limit else (-limit if tau < -limit else tau)
+        tau = limit if tau > limit else (-limit if tau < -limit else tau)
+        if self._alpha < 1.0:
+            self._lagged += self._alpha * (tau - self._lagged)
+            tau = self._lagged
+        self._ctrl[0] = tau
         eq[self._latch[0]] = 1 if left else 0
         eq[self._latch[1]] = 1 if right else 0
         mujoco.mj_step(*self._step_args)

@@ -33,21 +33,18 @@ from typing import Any
 import numpy as np
 
 from metawalker.configtools import FieldError
-from metawalker.robot.mjcf import SimOptions
 from metawalker.robot.params import META, RobotParams
 from metawalker.robot.terrain import FlatTerrain, Terrain, TileTerrain
 from metawalker.sim.walker import Actuation, Walker
 from metawalker.task.episode import Controller, Episode, EpisodeSummary, pd_residual, run_episode
 from metawalker.task.rewards import RewardScheme
-from metawalker.task.spec import EpisodeSpec, Outcome
+from metawalker.task.spec import MAX_LAG_MS, EpisodeSpec, Outcome
 
 ANGLES, RATES = (0, 2, 4), (1, 3, 5)
 """Where the angles (rad) and the rates (rad/s) sit in the stance/swing state."""
 
 MAX_DELAY_MS = 100.0
 """The longest control delay (ms): two and a half control steps at 25 Hz, a fifth of a step period."""
-MAX_LAG_MS = 100.0
-"""The longest motor time constant (ms)."""
 MAX_SCALE = 0.5
 """The largest relative error of a mass, an inertia or the ankle stiffness (+-50 %)."""
 MAX_TILE_CM = 5.0
@@ -415,7 +412,7 @@ class PerturbedEpisodes:
             terrain=terrain,
             tile_heights_m=heights,
             delay_steps=delay,
-            lag_s=lag_ms / 1e3,
+            lag_s=(lag_ms or self.spec.motor_lag_ms) / 1e3,  # a drawn lag replaces the nominal one
             torque_ripple=p.torque_ripple,
             angle_noise_rad=p.angle_noise_rad,
             rate_noise_rps=p.rate_noise_rps,
@@ -428,14 +425,7 @@ class PerturbedEpisodes:
         key = (draw.params, draw.terrain)
         if self._cached is None or self._cached[0] != key:
             s = self.spec
-            walker = Walker(
-                draw.params,
-                draw.terrain,
-                control_hz=s.control_hz,
-                physics=SimOptions(physics_dt_s=s.physics_dt_s),
-                hip_torque_limit_nm=s.torque_limit_nm,
-                gait=s.gait(),
-            )
+            walker = s.walker(draw.terrain, draw.params)
             self._cached = (key, Episode(walker, s, self.scheme))
         episode = self._cached[1]
         if draw.tile_heights_m is not None:

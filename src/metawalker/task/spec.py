@@ -24,9 +24,10 @@ from metawalker.robot.ends import FLOOR_END_MARGIN_M as FLOOR_END_MARGIN_M  # th
 from metawalker.robot.ends import Outcome as Outcome
 from metawalker.robot.logic import DEFAULT_CONTROL_HZ, GaitLogic, steps_per_control
 from metawalker.robot.mjcf import MAX_PHYSICS_DT_S, MIN_PHYSICS_DT_S, SimOptions
-from metawalker.robot.params import META
+from metawalker.robot.params import META, RobotParams
 from metawalker.robot.terrain import MAX_SEED as MAX_SEED  # the largest seed, 2^63 - 1
-from metawalker.robot.terrain import parse_terrain
+from metawalker.robot.terrain import Terrain, parse_terrain
+from metawalker.sim.walker import Actuation, Walker
 from metawalker.task.rewards import (
     DEFAULT_WORK_MEASURE,
     PROBLEMS,
@@ -171,6 +172,11 @@ short of what its 0.6 m legs reach within the 1.2 rad hip-angle rule (0.68 m).""
 GAIT_SETTINGS = ("knee_release_delay_s", "min_step_length_m")
 """The robot-logic settings that are run settings (each a field of
 :class:`~metawalker.robot.logic.GaitLogic`); the rest of it keeps its defaults."""
+MAX_LAG_MS = 100.0
+"""The longest motor time constant (ms): ten times the paper's series-elastic actuator's."""
+SEA_LAG_MS = 8.0
+"""The paper's series-elastic actuator as a first-order lag (ms): about 20 Hz of bandwidth,
+1 / (2 pi 20 Hz)."""
 MAX_MINUTES = 100_000.0
 """The longest learning session (simulated minutes, about 69 days): hours of wall time already."""
 MAX_REWARD = 1e6
@@ -244,6 +250,14 @@ class EpisodeSpec:
         low=0.0,
         high=MAX_MIN_STEP_LENGTH_M,
     )
+    motor_lag_ms: float = setting(
+        0.0,
+        "ms",
+        "the hip actuator: time constant of a first-order lag of the motor torque behind its command "
+        "(0: an ideal torque, as the paper simulated it; 8: its series-elastic actuator, about 20 Hz)",
+        low=0.0,
+        high=MAX_LAG_MS,
+    )
 
     def __post_init__(self) -> None:
         check_settings(self)
@@ -261,6 +275,24 @@ class EpisodeSpec:
     def gait(self) -> GaitLogic:
         """The robot's low-level logic under these settings (the simulator's defaults otherwise)."""
         return GaitLogic(**{name: float(getattr(self, name)) for name in GAIT_SETTINGS})
+
+    def actuation(self) -> Actuation | None:
+        """The Walker's motor model for the nominal robot: ``None`` for the ideal torque."""
+        return Actuation(lag_s=self.motor_lag_ms / 1e3) if self.motor_lag_ms else None
+
+    def walker(self, terrain: Terrain, params: RobotParams = META) -> Walker:
+        """A Walker of ``params`` on ``terrain`` that runs episodes of these settings (control rate,
+        physics step, torque limit, robot logic, actuator)."""
+        walker = Walker(
+            params,
+            terrain,
+            control_hz=self.control_hz,
+            physics=SimOptions(physics_dt_s=self.physics_dt_s),
+            hip_torque_limit_nm=self.torque_limit_nm,
+            gait=self.gait(),
+        )
+        walker.set_actuation(self.actuation())
+        return walker
 
     @property
     def control_dt_s(self) -> float:

@@ -85,7 +85,8 @@ static uint64_t mw_state_hash(const double state[MW_N_STATE], int t)
         } else if (u > top) {
             u = top;
         }
-        c = (int64_t)floor(u + mw_offsets[t][i]);
+        /* u and the displacement are >= 0: the conversion's truncation is floor() */
+        c = (int64_t)(u + mw_offsets[t][i]);
         h = mw_mix(h ^ ((uint64_t)(c + 1) + MW_GOLDEN * (uint64_t)(i + 1)));
     }
     return h;
@@ -97,56 +98,55 @@ static uint32_t mw_tile_index(uint64_t h, int64_t c)
     return (uint32_t)(mw_mix(h ^ ((uint64_t)(c + 7) * MW_GOLDEN)) % (uint64_t)MW_TABLE_SIZE);
 }
 
-/* The weight index of every action in every tiling (tilecoding.all_features). */
-static void mw_all_features(const double state[MW_N_STATE], uint32_t feats[MW_N_ACTIONS][MW_N_TILINGS])
+/* The weight index of every run of equal action tile coordinates in every tiling
+ * (tilecoding.all_features, which hashes once per run): action a's index in tiling t is
+ * feats[mw_action_feature[a][t]]. */
+static void mw_all_features(const double state[MW_N_STATE], uint32_t feats[MW_N_TILINGS * MW_MAX_RUNS])
 {
-    int t, a;
+    int t, j;
     for (t = 0; t < MW_N_TILINGS; ++t) {
         uint64_t h = mw_state_hash(state, t);
-        int64_t last = -1;
-        uint32_t idx = 0;
-        for (a = 0; a < MW_N_ACTIONS; ++a) {
-            int64_t c = mw_action_coords[t][a];
-            if (c != last) {
-                idx = mw_tile_index(h, c);
-                last = c;
-            }
-            feats[a][t] = idx;
+        for (j = 0; j < mw_n_runs[t]; ++j) {
+            feats[t * MW_MAX_RUNS + j] = mw_tile_index(h, mw_run_coords[t][j]);
         }
+    }
+}
+
+/* Q of every action from the weights w of the runs (qlambda.q_all: each action's sum over the
+ * tilings in their order, then the mean). */
+static void mw_q_from_runs(const double w[MW_N_TILINGS * MW_MAX_RUNS], double q[MW_N_ACTIONS])
+{
+    const double inv = 1.0 / MW_N_TILINGS;
+    int t, a;
+    for (a = 0; a < MW_N_ACTIONS; ++a) {
+        const uint16_t *f = mw_action_feature[a];
+        double s = 0.0;
+        for (t = 0; t < MW_N_TILINGS; ++t) {
+            s += w[f[t]];
+        }
+        q[a] = s * inv;
     }
 }
 
 int mw_greedy_action(const double state[MW_N_STATE], double *q)
 {
-    /* w[a][t]: the weight of action a in tiling t (one table read per distinct tile) */
-    uint32_t feats[MW_N_ACTIONS][MW_N_TILINGS];
-    double w[MW_N_ACTIONS][MW_N_TILINGS];
-    const double inv = 1.0 / MW_N_TILINGS;
-    int t, a, best = 0;
-    double q_best = 0.0;
+    uint32_t feats[MW_N_TILINGS * MW_MAX_RUNS];
+    double w[MW_N_TILINGS * MW_MAX_RUNS], qs[MW_N_ACTIONS];
+    int t, j, a, best = 0;
     mw_all_features(state, feats);
     for (t = 0; t < MW_N_TILINGS; ++t) {
-        double value = 0.0;
-        for (a = 0; a < MW_N_ACTIONS; ++a) {
-            if (a == 0 || feats[a][t] != feats[a - 1][t]) {
-                value = mw_weight(feats[a][t]);
-            }
-            w[a][t] = value;
+        for (j = 0; j < mw_n_runs[t]; ++j) {
+            w[t * MW_MAX_RUNS + j] = mw_weight(feats[t * MW_MAX_RUNS + j]);
         }
     }
-    for (a = 0; a < MW_N_ACTIONS; ++a) {
-        double s = 0.0, qa;
-        for (t = 0; t < MW_N_TILINGS; ++t) {
-            s += w[a][t];
-        }
-        qa = s * inv;
-        if (q != NULL) {
-            q[a] = qa;
-        }
-        if (a == 0 || qa > q_best) {
+    mw_q_from_runs(w, qs);
+    for (a = 1; a < MW_N_ACTIONS; ++a) {
+        if (qs[a] > qs[best]) {
             best = a;
-            q_best = qa;
         }
+    }
+    if (q != NULL) {
+        memcpy(q, qs, sizeof qs);
     }
     return best;
 }
@@ -447,39 +447,19 @@ static double mw_w(const mw_learner *l, uint32_t f)
     return (double)mw_weights[f];
 }
 
-/* Q of every action (qlambda.q_all), the sums in the kernel's order; while moves are still to be
- * made, one look into the moved trace per distinct tile. */
+/* Q of every action (qlambda.q_all); while moves are still to be made, one look into the moved
+ * trace per run. */
 static void mw_q_all(mw_controller *c)
 {
-    const double inv = 1.0 / MW_N_TILINGS;
-    double w[MW_N_ACTIONS][MW_N_TILINGS];
-    int a, t;
-    if (!c->learn.pending) {
-        for (a = 0; a < MW_N_ACTIONS; ++a) {
-            double s = 0.0;
-            for (t = 0; t < MW_N_TILINGS; ++t) {
-                s += (double)mw_weights[c->feats[a][t]];
-            }
-            c->q[a] = s * inv;
-        }
-        return;
-    }
+    double w[MW_N_TILINGS * MW_MAX_RUNS];
+    int t, j;
     for (t = 0; t < MW_N_TILINGS; ++t) {
-        double value = 0.0;
-        for (a = 0; a < MW_N_ACTIONS; ++a) {
-            if (a == 0 || c->feats[a][t] != c->feats[a - 1][t]) {
-                value = mw_w(&c->learn, c->feats[a][t]);
-            }
-            w[a][t] = value;
+        for (j = 0; j < mw_n_runs[t]; ++j) {
+            uint32_t f = c->feats[t * MW_MAX_RUNS + j];
+            w[t * MW_MAX_RUNS + j] = c->learn.pending ? mw_w(&c->learn, f) : (double)mw_weights[f];
         }
     }
-    for (a = 0; a < MW_N_ACTIONS; ++a) {
-        double s = 0.0;
-        for (t = 0; t < MW_N_TILINGS; ++t) {
-            s += w[a][t];
-        }
-        c->q[a] = s * inv;
-    }
+    mw_q_from_runs(w, c->q);
 }
 
 static int mw_argmax(const double *q)
@@ -493,11 +473,11 @@ static int mw_argmax(const double *q)
     return best;
 }
 
-/* Epsilon-greedy: two random numbers per choice, as qlambda.choose. */
-static int mw_choose(mw_controller *c, double epsilon)
+/* Epsilon-greedy around the greedy action best: two random numbers per choice, as qlambda.choose. */
+static int mw_choose(mw_controller *c, double epsilon, int best)
 {
     double u_explore = mw_random(&c->learn.rng), u_action = mw_random(&c->learn.rng);
-    int best = mw_argmax(c->q), a = best;
+    int a = best;
     c->learn.draws += 2;
     if (u_explore < epsilon) {
         a = (int)(u_action * MW_N_ACTIONS);
@@ -577,7 +557,7 @@ enum { MW_CONTINUE = 0, MW_TERMINAL, MW_TRUNCATED, MW_BEGIN };
 
 static void mw_learn_step(mw_controller *c, double reward, int mode, double epsilon)
 {
-    int a, t;
+    int a, t, best;
     if (mode == MW_TERMINAL) {
         mw_update(c, reward, 0);
         return;
@@ -588,12 +568,13 @@ static void mw_learn_step(mw_controller *c, double reward, int mode, double epsi
         mw_update(c, reward + MW_GAMMA * c->q[mw_argmax(c->q)], 0);
         return;
     }
-    a = mw_choose(c, epsilon);
+    best = mw_argmax(c->q);
+    a = mw_choose(c, epsilon, best);
     if (mode == MW_CONTINUE) {
-        mw_update(c, reward + MW_GAMMA * c->q[mw_argmax(c->q)], !c->explored);
+        mw_update(c, reward + MW_GAMMA * c->q[best], !c->explored);
     }
     for (t = 0; t < MW_N_TILINGS; ++t) {
-        c->sa[t] = c->feats[a][t];
+        c->sa[t] = c->feats[mw_action_feature[a][t]];
     }
     c->action = a;
 }

@@ -141,7 +141,7 @@ typedef struct {
     double reward;               /* the trainer's reward of the last control step */
     double epsilon;              /* the exploration rate of the last choice */
     int explored;                /* 1: the last chosen action was exploratory (the trace is cut) */
-    uint32_t feats[MW_N_ACTIONS][MW_N_TILINGS]; /* weight indices of every action */
+    uint32_t feats[MW_N_TILINGS * MW_MAX_RUNS]; /* weight indices of every run (mw_action_feature) */
     uint32_t sa[MW_N_TILINGS];   /* those of the action being applied */
     double q[MW_N_ACTIONS];
     mw_learner learn;            /* kept by mw_start(): must stay the last member */
