@@ -7,7 +7,7 @@ and walks each of them, greedily, on the first ``--floors`` evaluation floors
 default gains and the gains given with ``--pd``, on the very same floors::
 
     python scripts/beyond_heights.py DIR --experiment NAME [--heights 1 1.5 2 3] [--floors 200]
-        [--pd 40,2,0.7 --pd 15,3,0.6] [--workers 2] [--out FILE.jsonl] [--plot FILE.png]
+        [--pd 40,2,0.7 --pd 15,3,0.6] [--motor-lag-ms L] [--workers 2] [--out FILE.jsonl] [--plot FILE.png]
 
 Per height: the walkers' mean success with a 95 % bootstrap interval over seeds
 and floors, each PD's success rate (Wilson), and walkers minus PD paired on the
@@ -63,6 +63,13 @@ def main() -> None:
         metavar="N",
         help="walk up to N footsteps (default 16; more: the mean first-passage time, footsteps to a fall)",
     )
+    parser.add_argument(
+        "--motor-lag-ms",
+        type=float,
+        default=0.0,
+        metavar="L",
+        help="every controller walks with this motor lag (ms; 8: the paper's series-elastic actuator)",
+    )
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     parser.add_argument("--out", type=Path, help="write one JSON object per height here")
     parser.add_argument("--plot", type=Path, help="draw success against height here (.png)")
@@ -82,7 +89,12 @@ def main() -> None:
         parser.error(f"--pd {exc}")
     try:
         settings = HeightsSettings(
-            tuple(args.heights), args.floors, args.eval_seed, tuple(variants), args.max_footsteps
+            tuple(args.heights),
+            args.floors,
+            args.eval_seed,
+            tuple(variants),
+            args.max_footsteps,
+            motor_lag_ms=args.motor_lag_ms,
         )
         (experiment,) = manifest_experiments(args.results, "robustness", [args.experiment])
     except ValueError as exc:

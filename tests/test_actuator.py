@@ -53,7 +53,10 @@ def test_the_lag_changes_the_walk_and_a_drawn_lag_replaces_it() -> None:
     assert sea["cost_of_transport"] != ideal["cost_of_transport"]
     drawn = TransferSettings(episodes=1, conditions=("motor_lag",))
     nominal_lag = TaskSpec(motor_lag_ms=3.0)
-    assert evaluate(PDController(), TaskSpec(), drawn) == evaluate(PDController(), nominal_lag, drawn)
+    assert (
+        evaluate(PDController(), TaskSpec(), drawn)["conditions"]
+        == evaluate(PDController(), nominal_lag, drawn)["conditions"]
+    )
 
 
 def _walks(result: dict) -> list[dict]:
@@ -92,5 +95,21 @@ def test_learn_takes_the_lag_and_refuses_one_out_of_range(
     assert json.loads((out / "config.json").read_text())["run"]["motor_lag_ms"] == 8.0
     assert load_policy(out / "policy.npz").config["motor_lag_ms"] == 8.0
     capsys.readouterr()
+    walks = []
+    for extra in ([], ["--motor-lag-ms", "0"]):  # the policy's own actuator, then an ideal torque
+        args = ["simulate", "--controller", str(out / "policy.npz"), "--duration", "2", "--json"]
+        assert main([*args, *extra]) == 0
+        walks.append(json.loads(capsys.readouterr().out)["motor_work_j"])
+    assert walks[0] != walks[1]
     assert main(["learn", "--minutes", "0.05", "--motor-lag-ms", "101", "--out", str(tmp_path / "x")]) == 2
     assert "--motor-lag-ms must be in [0, 100] ms" in capsys.readouterr().err
+
+
+def test_transfer_walks_every_controller_with_the_lag(capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["transfer", "--pd", "--conditions", "nominal", "--episodes", "1", "--json", "--quiet"]
+    assert main([*args, "--motor-lag-ms", "8"]) == 0
+    (row,) = json.loads(capsys.readouterr().out)["controllers"]
+    settings = TransferSettings(episodes=1, conditions=("nominal",))
+    assert row["motor_lag_ms"] == 8.0
+    (expected,) = evaluate(PDController(), TaskSpec(motor_lag_ms=8.0), settings)["conditions"]
+    assert {k: row["conditions"][0][k] for k in expected} == expected

@@ -25,8 +25,9 @@ from metawalker.commands.common import (
 
 
 def simulate_settings() -> tuple[str, ...]:
-    """The task settings ``simulate`` takes: the floor, the rates, the footstep limit, the robot logic."""
-    return ("terrain", "control_hz", "physics_dt_s", "max_footsteps", *gait_setting_names())
+    """The task settings ``simulate`` takes: the floor, the rates, the footstep limit, the robot logic,
+    the actuator's lag."""
+    return ("terrain", "control_hz", "physics_dt_s", "max_footsteps", *gait_setting_names(), "motor_lag_ms")
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from typing import Any
 
 from metawalker.commands.common import (
@@ -17,6 +18,7 @@ from metawalker.commands.common import (
     perturbation_overrides,
     seed_type,
     sensing_of,
+    spec_options,
     split_names,
 )
 
@@ -58,6 +60,10 @@ def cmd_transfer(args: argparse.Namespace) -> int:
     ]:
         pd = PDController(gains) if sensing.exact else pd_policy(gains)
         controllers.append((source, pd, TaskSpec()))
+    if args.motor_lag_ms is not None:  # the nominal robot's actuator, for every controller
+        controllers = [
+            (name, c, replace(spec, motor_lag_ms=args.motor_lag_ms)) for name, c, spec in controllers
+        ]
     overrides = perturbation_overrides(args.set, "transfer")
     conditions = (
         tuple(split_names(args.conditions, "--conditions", "transfer"))
@@ -212,6 +218,8 @@ def register_transfer(sub: Any) -> None:
         help="then walk each controller S simulated seconds on the nominal robot with no footstep "
         "limit, as the download candidates do (60); default 0: none",
     )
+    # Every controller's robot with this actuator lag (8 ms: the paper's series-elastic actuator).
+    spec_options(tr, ["motor_lag_ms"], "a policy's own, for Meta's PD ")
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
     add_sensing(tr)
     tr.add_argument("--json", action="store_true", help="print one JSON object")

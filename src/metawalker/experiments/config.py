@@ -30,8 +30,10 @@ how its download candidates are chosen: ``transfer_top`` walkers per problem
 
 Kind-specific keys: ``robustness`` takes ``heights_cm`` (list), ``eval_floors``
 (floors each learned walker and the PD controller are tested on),
-``eval_seed`` and ``verdict_floors`` (after the sweep, the same controllers on
-that many floors of ``eval_seed``, the report's verdict; 0: none); ``ramp``
+``eval_seed``, ``verdict_floors`` (after the sweep, the same controllers on
+that many floors of ``eval_seed``, the report's verdict; 0: none) and a
+curriculum, ``curriculum_cm`` (heights learned first, each for
+``curriculum_minutes``, before the experiment's own); ``ramp``
 takes ``slopes_deg``, ``flat_minutes`` and ``ramp_start_m``. Loading
 validates everything and names the key path of the first problem (e.g.
 ``fig5.toml: experiment.seeds: expected an integer or a list of integers,
@@ -92,6 +94,10 @@ class Experiment:
         first this many floors of ``eval_seed`` (more than ``eval_floors``; the runs' own floors come
         first) and judge learned against PD on them (:mod:`metawalker.experiments.floors`); not part
         of the run ids, so raising it tests again without learning again. 0: judge on ``eval_floors``.
+    :param curriculum_cm: ``robustness``: tile heights (cm) learned first, in this order, each for
+        ``curriculum_minutes``, before the experiment's height for the rest of ``minutes`` (a
+        curriculum of heights on the same run's floors; empty: its height from the start).
+    :param curriculum_minutes: ``robustness``: simulated minutes at each height of ``curriculum_cm``.
     :param slopes_deg: ``ramp``: ramp slopes (degrees, positive uphill).
     :param flat_minutes: ``ramp``: minutes on the flat floor before the ramp.
     :param ramp_start_m: ``ramp``: where the ramp starts (m).
@@ -119,6 +125,8 @@ class Experiment:
     eval_floors: int = 20
     eval_seed: int = 1000
     verdict_floors: int = 0
+    curriculum_cm: tuple[float, ...] = ()
+    curriculum_minutes: float = 20.0
     slopes_deg: tuple[float, ...] = ()
     flat_minutes: float = 30.0
     ramp_start_m: float = 2.0
@@ -180,6 +188,24 @@ class Experiment:
                     f"must be 0 or more than eval_floors = {self.eval_floors} (at most {MAX_EVAL_FLOORS}), "
                     f"got {self.verdict_floors}",
                 )
+            for i, h in enumerate(self.curriculum_cm):
+                if not 0 < h <= 20:
+                    raise FieldError(f"curriculum_cm[{i}]", f"must be in (0, 20] cm, got {h}")
+            if self.curriculum_cm:
+                stages = len(self.curriculum_cm)
+                require_range(
+                    "curriculum_minutes",
+                    self.curriculum_minutes,
+                    0.0,
+                    self.minutes / (stages + 1),
+                    "min (each stage's, at most minutes / (stages + 1), so that the experiment's height "
+                    "gets as long)",
+                    low_open=True,
+                )
+        elif self.curriculum_cm:
+            raise FieldError(
+                "curriculum_cm", f"only a robustness experiment learns a curriculum, not {self.kind}"
+            )
         if self.kind == "ramp":
             if not self.slopes_deg:
                 raise FieldError("slopes_deg", "a ramp experiment needs slopes")

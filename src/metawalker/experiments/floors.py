@@ -91,6 +91,8 @@ def retest(folder: Path, floors: int) -> dict[str, Any]:
         )
     rest = evaluate_on_floors(controller, task.config, height_m, floors, seed, start=n)
     ev = floors_result(height_m, seed, own["runs"] + rest["runs"], task.config.max_footsteps)
+    if task.config.motor_lag_ms:
+        ev["motor_lag_ms"] = task.config.motor_lag_ms  # walked with the actuator's lag
     return {
         "run_id": task.run_id,
         "kind": task.kind,

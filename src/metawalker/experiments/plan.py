@@ -54,7 +54,19 @@ def tasks_for(loaded: ExperimentFile) -> list[Task]:
             ev = {"height_cm": float(h), "eval_floors": e.eval_floors, "eval_seed": e.eval_seed}
             for p in e.problems:
                 for s in e.seed_list:
-                    cfg = replace(base, problem=p, seed=s, minutes=e.minutes, terrain=f"tiles:{_fmt(h)}:{s}")
+                    heights = [*e.curriculum_cm, h]  # a curriculum's heights, then the experiment's
+                    floors = [f"tiles:{_fmt(x)}:{s}" for x in heights]
+                    stages = tuple(
+                        TerrainChange(e.curriculum_minutes * i, floor) for i, floor in enumerate(floors) if i
+                    )
+                    cfg = replace(
+                        base,
+                        problem=p,
+                        seed=s,
+                        minutes=e.minutes,
+                        terrain=floors[0],
+                        terrain_changes=(*base.terrain_changes, *stages),
+                    )
                     tasks.append(Task("learn_eval", cfg, ev, label=f"tiles{_fmt(h)}-{p}-s{s}"))
             pd_cfg = pd_config(base, f"tiles:{_fmt(h)}")
             tasks.append(Task("pd_eval", pd_cfg, ev, label=f"pd-tiles{_fmt(h)}"))

@@ -212,6 +212,7 @@ def evaluate(
         "controller": controller.name,
         "control_hz": spec.control_hz,
         "max_footsteps": spec.max_footsteps,
+        **({"motor_lag_ms": spec.motor_lag_ms} if spec.motor_lag_ms else {}),
         "settings": settings.to_dict(),
         "conditions": rows,
     }
@@ -312,6 +313,7 @@ def evaluate_on_link(
         "controller": name or policy.greedy_controller().name,
         "control_hz": spec.control_hz,
         "max_footsteps": spec.max_footsteps,
+        **({"motor_lag_ms": spec.motor_lag_ms} if spec.motor_lag_ms else {}),
         "settings": settings.to_dict(),
         "sensing": sensing.to_dict(),
         "runtime": "on-board runtime on the robot link",

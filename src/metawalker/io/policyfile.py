@@ -178,9 +178,10 @@ class Policy:
         return config if "work_measure" in config else {**config, "work_measure": "motor"}
 
     def walker_settings(self) -> dict[str, Any]:
-        """Control rate, physics step and (when set) robot-logic settings the policy was learned at."""
-        gait = {k: self.config[k] for k in GAIT_SETTINGS if k in self.config}
-        return {"control_hz": self.config["control_hz"], "physics_dt_s": self.config["physics_dt_s"]} | gait
+        """Control rate, physics step and (when set) robot-logic settings and actuator lag the policy
+        was learned at: the robot to run it on."""
+        robot = {k: self.config[k] for k in (*GAIT_SETTINGS, "motor_lag_ms") if k in self.config}
+        return {"control_hz": self.config["control_hz"], "physics_dt_s": self.config["physics_dt_s"]} | robot
 
     def task_spec(self) -> TaskSpec:
         """The task settings the policy was learned with (its problem, rates, limits, robot logic)."""

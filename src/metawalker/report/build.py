@@ -663,9 +663,9 @@ def _success_table(rep: _Report, study: beyond.Study) -> None:
         *(f"{_gains(g)}, {s.floors} floors" for g in pds),
         *(f"learned - {_gains(g)}, paired" for g in pds),
     ]
-    lag = f", every controller with a {s.motor_lag_ms:g} ms motor lag" if s.motor_lag_ms else ""
+    lag = f", every controller with a motor lag of {s.motor_lag_ms:g} ms" if s.motor_lag_ms else ""
     if lag:
-        rep.add(f"With the actuator's lag: every controller walks with a {s.motor_lag_ms:g} ms motor lag.")
+        rep.add(f"With the actuator's lag: every controller walks with a motor lag of {s.motor_lag_ms:g} ms.")
     rep.add(_table(header, table))
     rep.figure(
         plots.heights_plot(
@@ -708,7 +708,7 @@ def _first_passage_table(rep: _Report, study: beyond.Study) -> None:
     rep.add(
         f"\nBeyond 16 footsteps: footsteps to a fall on the first {s.floors} evaluation floors of seed "
         f"{s.eval_seed}, walks capped at {s.cap} footsteps"
-        + (f", every controller with a {s.motor_lag_ms:g} ms motor lag" if s.motor_lag_ms else "")
+        + (f", every controller with a motor lag of {s.motor_lag_ms:g} ms" if s.motor_lag_ms else "")
         + ":\n"
     )
     rep.add(

@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from metawalker.configtools import FieldError
 from metawalker.robot.ends import FLOOR_END_MARGIN_M as FLOOR_END_MARGIN_M  # the rulebook's
@@ -27,7 +27,6 @@ from metawalker.robot.mjcf import MAX_PHYSICS_DT_S, MIN_PHYSICS_DT_S, SimOptions
 from metawalker.robot.params import META, RobotParams
 from metawalker.robot.terrain import MAX_SEED as MAX_SEED  # the largest seed, 2^63 - 1
 from metawalker.robot.terrain import Terrain, parse_terrain
-from metawalker.sim.walker import Actuation, Walker
 from metawalker.task.rewards import (
     DEFAULT_WORK_MEASURE,
     PROBLEMS,
@@ -36,6 +35,9 @@ from metawalker.task.rewards import (
     RewardScheme,
     reward_scheme,
 )
+
+if TYPE_CHECKING:  # the Walker imports MuJoCo, which the on-board runtime's settings must not
+    from metawalker.sim.walker import Actuation, Walker
 
 
 @dataclass(frozen=True)
@@ -278,11 +280,15 @@ class EpisodeSpec:
 
     def actuation(self) -> Actuation | None:
         """The Walker's motor model for the nominal robot: ``None`` for the ideal torque."""
+        from metawalker.sim.walker import Actuation
+
         return Actuation(lag_s=self.motor_lag_ms / 1e3) if self.motor_lag_ms else None
 
     def walker(self, terrain: Terrain, params: RobotParams = META) -> Walker:
         """A Walker of ``params`` on ``terrain`` that runs episodes of these settings (control rate,
         physics step, torque limit, robot logic, actuator)."""
+        from metawalker.sim.walker import Walker
+
         walker = Walker(
             params,
             terrain,
