@@ -90,9 +90,8 @@ def retest(folder: Path, floors: int) -> dict[str, Any]:
             "folder was made by another model or version of metawalker; test it with that version"
         )
     rest = evaluate_on_floors(controller, task.config, height_m, floors, seed, start=n)
-    ev = floors_result(height_m, seed, own["runs"] + rest["runs"], task.config.max_footsteps)
-    if task.config.motor_lag_ms:
-        ev["motor_lag_ms"] = task.config.motor_lag_ms  # walked with the actuator's lag
+    runs = own["runs"] + rest["runs"]
+    ev = floors_result(height_m, seed, runs, task.config.max_footsteps, task.config.motor_lag_ms)
     return {
         "run_id": task.run_id,
         "kind": task.kind,

@@ -116,16 +116,14 @@ def evaluate_on_floors(
                 "cost_of_transport": s.cost_of_transport,
             }
         )
-    record = floors_result(height_m, seed, results, config.max_footsteps)
-    if config.motor_lag_ms:
-        record["motor_lag_ms"] = config.motor_lag_ms  # walked with the actuator's lag
-    return record
+    return floors_result(height_m, seed, results, config.max_footsteps, config.motor_lag_ms)
 
 
 def floors_result(
-    height_m: float, seed: int, runs: list[dict[str, Any]], max_footsteps: int
+    height_m: float, seed: int, runs: list[dict[str, Any]], max_footsteps: int, motor_lag_ms: float = 0.0
 ) -> dict[str, Any]:
-    """An evaluation's record from its runs, one per floor in order (``evaluation.json``'s form)."""
+    """An evaluation's record from its runs, one per floor in order (``evaluation.json``'s form);
+    ``motor_lag_ms``, the actuator's lag the walks had, is recorded when not 0."""
     successes = sum(r["footsteps"] >= max_footsteps for r in runs)
     return {
         "height_cm": height_m * 100.0,
@@ -134,7 +132,7 @@ def floors_result(
         "successes": successes,
         "success_rate": successes / len(runs) if runs else 0.0,
         "runs": runs,
-    }
+    } | ({"motor_lag_ms": motor_lag_ms} if motor_lag_ms else {})
 
 
 def evaluated_controller(task: Task, folder: Path) -> Controller:

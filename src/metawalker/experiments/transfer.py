@@ -230,16 +230,12 @@ LINK_UNMODELLED = {
 """What the robot link does not model (its sensing replaces the quantisation), at the values that are off."""
 
 
-LINK_CONDITIONS = (
-    "nominal",
-    "delay",
-    "motor_lag",
-    "masses",
-    "inertias",
-    "ankle_stiffness",
-    "friction",
-    "tiles",
-)
+def link_unmodelled(p: Perturbations) -> list[str]:
+    """The perturbations of ``p`` that the robot link does not model (:data:`LINK_UNMODELLED`)."""
+    return [k for k, v in LINK_UNMODELLED.items() if getattr(p, k) != v]
+
+
+LINK_CONDITIONS = tuple(c for c in CONDITIONS if not link_unmodelled(condition(c, MIX)))
 """The conditions :func:`evaluate_on_link` runs (at the mix's default magnitudes)."""
 
 
@@ -269,8 +265,7 @@ def pd_policy(
 def check_link_conditions(settings: TransferSettings) -> None:
     """``ValueError`` naming the first condition of ``settings`` that the robot link does not model."""
     for cond in settings.conditions:
-        p = condition(cond, settings.perturbations)
-        off = [k for k, v in LINK_UNMODELLED.items() if getattr(p, k) != v]
+        off = link_unmodelled(condition(cond, settings.perturbations))
         if off:
             raise ValueError(
                 f"condition {cond!r} perturbs {', '.join(off)}, which the robot link does not model; "

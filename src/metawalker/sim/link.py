@@ -44,7 +44,7 @@ import numpy as np
 from metawalker.robot.ends import FLOOR_END_MARGIN_M, clock_jumped, ran_away
 from metawalker.robot.logic import Command, Readings
 from metawalker.robot.sensing import JointTruth, Sensing, Sensor
-from metawalker.sim.walker import PAPER_INITIAL, InitialCondition, Walker
+from metawalker.sim.walker import PAPER_INITIAL, InitialCondition, Walker, lag_factor
 
 _NOISY = (
     "body_rad",
@@ -102,7 +102,7 @@ class SimLink:
                 f"sensing, not in the walker's actuation ({actuation})"
             )
         lag_s = actuation.lag_s if actuation is not None else 0.0
-        self._alpha = -math.expm1(-float(walker.physics.physics_dt_s) / lag_s) if lag_s else 1.0
+        self._alpha = lag_factor(float(walker.physics.physics_dt_s), lag_s)
         self._lagged = 0.0
         self.walker = walker
         self.initial = initial

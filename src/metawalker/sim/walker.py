@@ -116,6 +116,13 @@ MAX_DELAY_STEPS = 4000
 """The longest motor delay a Walker models (physics steps: 2 s at the default 0.5 ms step)."""
 
 
+def lag_factor(physics_dt_s: float, lag_s: float) -> float:
+    """The share of the gap to its command that a first-order lag of time constant ``lag_s`` (s)
+    closes in one physics step (``1 - exp(-dt / lag)``, exact for a command held over the step);
+    1 without a lag."""
+    return 1.0 if lag_s == 0 else -math.expm1(-physics_dt_s / lag_s)
+
+
 @dataclass(frozen=True)
 class Actuation:
     """A modelled motor between the controller and the hip (see :meth:`Walker.set_actuation`).
@@ -562,7 +569,7 @@ class Walker:
         act[K.ACT_GAIN] = 1.0
         act[K.ACT_DELAY] = a.delay_steps
         lag = a.lag_s
-        act[K.ACT_ALPHA] = 1.0 if lag == 0 else -math.expm1(-self.physics.physics_dt_s / lag)
+        act[K.ACT_ALPHA] = lag_factor(self.physics.physics_dt_s, lag)
         act[K.ACT_QUANTUM] = a.pd_angle_quantum_rad
         self._line[:] = 0.0
         self._noise[:] = 0.0
