@@ -22,11 +22,13 @@ from metawalker.io.policyfile import Policy, load_policy
 from metawalker.learning.qlambda import LearningController, QLambdaAgent, agent_rng
 from metawalker.learning.tilecoding import TileCodingConfig
 from metawalker.runs import RunConfig, make_episode
+from metawalker.runtime import OnboardController
 from metawalker.runtime.cexport import BUILD, export_c
+from metawalker.runtime.cloop import OUTCOMES
 from metawalker.runtime.robotstate import RobotStateError, import_robot_state, read_robot_state
 from metawalker.sim.walker import InitialCondition
 from metawalker.task.spec import Outcome
-from recorded_walks import Walk, fresh_policy, record
+from recorded_walks import Walk, fresh_policy, record, replay
 
 CC = next((shutil.which(c) for c in ("cc", "gcc", "clang") if shutil.which(c)), None)
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler (cc, gcc or clang) on this machine")
@@ -143,8 +145,15 @@ def check(program: Path, policy_file: Path, starts, tmp_path: Path) -> tuple[lis
             c_choices.append((int(r[8]), bool(r[9]), int(r[10])))
     assert c_choices == choices
     assert sum(e for _, e, _ in choices) >= 1  # it explored and cut its trace
-    ends = [int(r[11]) for r in control if r[11] != 0]
-    assert len(ends) == len(walks)
+    # The ends, by the rulebook's codes: the C learner's are the simulator's (Walker and Episode), and
+    # the on-board runtime, given the same readings, ends each walk the same way too.
+    ends = [OUTCOMES[int(r[11])] for r in control if r[11] != 0]
+    assert ends == [w.outcome for w in walks]
+    if load_policy(policy_file).config.get("work_measure") != "decision":  # the NumPy runtime's refusal
+        onboard = OnboardController.from_file(policy_file, keep_learning=True)
+        for walk in walks:
+            replay(walk, onboard)  # asserts the runtime's end is the walk's
+        assert onboard.weights.tobytes() == agent.weights.tobytes()
     assert float(summary[1]) == learner.learning_time_s
     state = read_robot_state(tmp_path / "robot.state")
     assert state.weights.tobytes() == agent.weights.tobytes()  # the final weights, bit for bit
@@ -226,6 +235,21 @@ def test_every_problems_rewards_and_ends(
     ]
     walks, _ = check(program, path, starts, tmp_path)
     assert Outcome.TIMED_OUT in {w.outcome for w in walks}
+
+
+def test_the_exports_ends_and_time_limit_are_the_rulebooks(tmp_path: Path) -> None:
+    """The generated header's end codes are END_CODES (in OUTCOME_ORDER), the time limit the
+    rulebook's count of control steps."""
+    from metawalker.robot.ends import END_CODES, OUTCOME_ORDER, EndRules
+
+    path = fresh_policy(tmp_path / "p.npz", episode_timeout_s=3.3, control_hz=40.0, tiles=SMALL)
+    export_c(load_policy(path), tmp_path / "c", learning=True)
+    header = " ".join((tmp_path / "c" / "metawalker_policy.h").read_text().split())
+    codes = ", ".join(f"MW_END_{o.name} = {k}" for k, o in enumerate(OUTCOME_ORDER, start=1))
+    assert f"enum {{ MW_GOING = 0, {codes} }};" in header
+    assert {o: k for k, o in OUTCOMES.items()} == END_CODES
+    steps = EndRules.of(16, 3.3, 1.0 / 40.0).timeout_steps
+    assert steps == 132 and f"#define MW_TIMEOUT_STEPS {steps} " in header
 
 
 def test_a_float32_table_learns_within_rounding(tmp_path: Path) -> None:

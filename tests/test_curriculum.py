@@ -60,7 +60,7 @@ def test_the_plan_learns_the_curriculum_then_the_experiments_height(tmp_path: Pa
     ("stage", "match"),
     [
         (20.1, r"curriculum_minutes: must be in \(0, 20\]"),
-        (0.0, r"curriculum_minutes: must be in \(0, 20\]"),
+        (0.0, r"curriculum_minutes: must be in \(0, 100000\] min"),
         (20.0, None),
     ],
 )

@@ -85,7 +85,7 @@ def _scale(name: str, value):
         (_set("bogus", 1), None, "policy.config.bogus: unknown key"),
         (_set("learner.bogus", 1), None, "policy.config.learner.bogus: unknown key"),
         (_set("minutes", -5), None, "policy.config.minutes: must be in (0, 100000] min"),
-        (_set("seed", 2**70), None, "policy.config.seed: must be an integer in [0, 2^63)"),
+        (_set("seed", 2**70), None, "policy.config.seed: must be an integer in [0, 2^63 - 1]"),
         (_set("seed", "3"), None, "policy.config.seed: expected an integer"),
         (_set("control_hz", float("nan")), None, "policy.config.control_hz"),
         (_set("test_every", 0), None, "policy.config.test_every"),
@@ -335,12 +335,9 @@ def test_the_absolute_caps_are_stated() -> None:
     assert pf.MAX_TABLE_SIZE == 2**28 and "2^28" in pf.__doc__ and "absolute" in pf.__doc__
 
 
-def test_the_loaders_run_keys_are_run_configs_own() -> None:
-    import dataclasses
+def test_the_run_configs_randomize_choices_are_the_transfer_conditions() -> None:
+    """RANDOMIZE is spelled out (the policy loader must not import MuJoCo): it is the conditions."""
+    from metawalker.io.runconfig import RANDOMIZE
+    from metawalker.task.perturbations import CONDITIONS
 
-    import metawalker.io.policyfile as pf
-    import metawalker.runs as runs
-    from metawalker.task.spec import TaskSpec
-
-    own = {f.name for f in dataclasses.fields(RunConfig)} - {f.name for f in dataclasses.fields(TaskSpec)}
-    assert set(pf.RUN_KEYS) == own and pf.RANDOMIZE == runs.RANDOMIZE
+    assert ("none", *(c for c in CONDITIONS if c != "nominal")) == RANDOMIZE

@@ -91,7 +91,7 @@ def test_set_overrides_are_range_checked(tmp_path: Path, override, needle: str) 
     [
         (
             '[experiment]\nname = "x"\nkind = "robustness"\nheights_cm = [1]\neval_seed = -5\n',
-            "experiment.eval_seed: must be in [0, 2^63 - 1]",
+            "experiment.eval_seed: must be an integer in [0, 2^63 - 1]",
         ),
         ('[experiment]\nname = "x"\nkind = "ramp"\nslopes_deg = [1]\nramp_start_m = 40\n', "ramp_start_m"),
         ("experiment = 5\n", "x.toml: experiment: expected a table [experiment], got 5"),
@@ -100,11 +100,11 @@ def test_set_overrides_are_range_checked(tmp_path: Path, override, needle: str) 
         # issue 27, items 3 and 4: hung or passed before
         (
             _X + "[run.learner]\nn_actions = 100000000\n",
-            "run.learner.n_actions: must be in [2, 1000], got 100000000",
+            "run.learner.n_actions: must be an integer in [2, 1000], got 100000000",
         ),
         (
             _X + "[run.tiles]\nstate_tiles = [1000000000000, 5, 5, 5, 5, 5]\n",
-            "run.tiles.state_tiles[0]: must be in",
+            "run.tiles.state_tiles[0]: must be an integer in [1, 1000]",
         ),
         (
             _X + "[run.tiles]\nstate_tiles = [1e12, 5, 5, 5, 5, 5]\n",
@@ -112,11 +112,11 @@ def test_set_overrides_are_range_checked(tmp_path: Path, override, needle: str) 
         ),
         (
             _X + "[run.tiles]\naction_tiles = 100000000000000000\n",
-            "run.tiles.action_tiles: must be in [1, 1000]",
+            "run.tiles.action_tiles: must be an integer in [1, 1000]",
         ),
         (_X + "[run.tiles]\naction_tiles = 1e17\n", "run.tiles.action_tiles: expected an integer"),
-        (_X + "[run.learner]\ninit_high = inf\n", "run.learner.init_high: must be a finite number"),
-        (_X + "[run.learner]\ninit_low = -inf\n", "run.learner.init_low: must be a finite number"),
+        (_X + "[run.learner]\ninit_high = inf\n", "run.learner.init_high: must be in [-1e+09, 1e+09]"),
+        (_X + "[run.learner]\ninit_low = -inf\n", "run.learner.init_low: must be in [-1e+09, 1e+09]"),
     ],
 )
 def test_toml_values_are_range_and_type_checked(tmp_path: Path, text: str, needle: str) -> None:

@@ -58,7 +58,7 @@ def test_an_unknown_preset_names_the_presets() -> None:
 def test_a_residual_needs_an_odd_number_of_offsets_and_a_range_within_the_motor() -> None:
     with pytest.raises(ConfigError, match="n_actions: must be odd"):
         RunConfig.from_dict({"preset": "residual", "learner": {"n_actions": 20}})
-    with pytest.raises(ConfigError, match="residual_pd_nm: must be in"):
+    with pytest.raises(ConfigError, match="residual_pd_nm: must be at most torque_limit_nm = 8 N m"):
         RunConfig.from_dict({"preset": "residual", "residual_pd_nm": 9.0})
 
 

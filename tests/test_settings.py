@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from metawalker.cli import build_parser, main
-from metawalker.commands.common import UsageError, spec_values, task_setting_names
-from metawalker.configtools import FieldError
+from metawalker.commands.common import UsageError, run_overrides, spec_values, task_setting_names
+from metawalker.configtools import ConfigError, FieldError
 from metawalker.control.pd import PDController
 from metawalker.envs.meta import MetaEnv
 from metawalker.io.policyfile import load_policy
@@ -125,8 +125,8 @@ def test_every_option_of_a_setting_is_built_from_its_declaration() -> None:
                 if d["range"] is not None and d["range"].choices is not None:
                     assert tuple(action.choices) == d["range"].choices, (command, name)
     assert NOT_THE_SETTING.isdisjoint(seen)
-    assert {name for command, name in seen if command == "learn"} == set(SETTINGS) | set(SESSION)
-    assert set(SESSION) == {"seed", "minutes", "randomize"}
+    options = set(SESSION) - {"terrain_changes"}  # a list of tables: --set or TOML
+    assert {name for command, name in seen if command == "learn"} == set(SETTINGS) | options
     assert {command for command, name in seen if name in SESSION} == {"learn"}
     assert ("bench", "control_hz") in seen
 
@@ -180,20 +180,31 @@ def _range_cases() -> list[tuple[str, Any, bool]]:
 
 
 def _with(name: str, value: Any) -> dict[str, Any]:
-    """What a case needs besides its setting: the fastest control rates need a physics step that short."""
+    """What a case needs besides its setting: the fastest control rates need a physics step that short;
+    a residual, an odd number of offsets within a torque limit at least as large."""
     if name == "control_hz" and value * TaskSpec.physics_dt_s > 1:
         return {"physics_dt_s": MIN_PHYSICS_DT_S}
+    if name == "residual_pd_nm" and value > 0:
+        limit = min(max(value, TaskSpec.torque_limit_nm), RANGED["torque_limit_nm"]["range"].high)
+        return {"torque_limit_nm": limit, "learner": {"n_actions": 21}}
     return {}
 
 
 def _flags(values: dict[str, Any]) -> list[str]:
-    """The options that give ``values`` (``--name=VALUE``: a value such as -5e-324 is no option)."""
-    return [f"--{k.replace('_', '-')}={v}" for k, v in values.items()]
+    """The options that give ``values`` (``--name=VALUE``: a value such as -5e-324 is no option;
+    a nested table's keys through ``--set``)."""
+    flags = []
+    for k, v in values.items():
+        if isinstance(v, dict):
+            flags += [f"--set={k}.{key}={value}" for key, value in v.items()]
+        else:
+            flags.append(f"--{k.replace('_', '-')}={v}")
+    return flags
 
 
 def test_every_number_setting_declares_its_range() -> None:
     for name, d in (SETTINGS | SESSION).items():
-        assert d["range"] is not None or name == "terrain", name  # the terrain's syntax is code
+        assert d["range"] is not None or name in ("terrain", "terrain_changes"), name  # syntax: code
     assert RANGED["torque_limit_nm"]["range"].text() == "(0, 100]"
     assert RANGED["seed"]["range"].text() == "[0, 2^63 - 1]"
     assert RANGED["control_hz"]["range"].high == 1e5 and RANGED["control_hz"]["range"].text() == "[1, 100000]"
@@ -210,9 +221,9 @@ def test_every_declared_range_is_enforced_alike_by_the_config_the_command_line_a
     r, flag, also = d["range"], "--" + name.replace("_", "-"), _with(name, value)
     parser = build_parser()
     if inside:
-        assert getattr(RunConfig(**{name: value}, **also), name) == value
+        assert getattr(RunConfig.from_dict({name: value} | also), name) == value
         args = parser.parse_args(["learn", *_flags({name: value} | also)])
-        given = spec_values(args, (*task_setting_names(), *SESSION))
+        given = spec_values(args, (*task_setting_names(), *SESSION)) | run_overrides(args.set, "learn")
         assert given == {name: value} | also
         assert getattr(RunConfig.from_dict(given, "learn"), name) == value
         if name in SETTINGS:
@@ -220,8 +231,8 @@ def test_every_declared_range_is_enforced_alike_by_the_config_the_command_line_a
             assert getattr(MetaEnv(**{name: value}, **also).task, name) == value
         return
     must = re.escape(f"{name}: must be {r.must(d['unit'])}, got {value!r}")
-    with pytest.raises(FieldError, match=must):
-        RunConfig(**{name: value}, **also)
+    with pytest.raises(ConfigError, match=must):
+        RunConfig.from_dict({name: value} | also)
     with pytest.raises(UsageError) as refused:
         parser.parse_args(["learn", *_flags({name: value} | also)])
     message = str(refused.value)
@@ -350,12 +361,20 @@ def test_a_policy_runs_on_board_and_in_c_with_the_minimum_step_it_learned_with(t
 
 def test_every_run_setting_is_documented_from_its_one_declaration() -> None:
     """docs/settings.md is the table the dataclasses declare; each setting has a doc and a default."""
+    from metawalker.configtools import settings_rows
+    from metawalker.experiments.config import Experiment, experiment_settings_markdown
     from metawalker.runs import settings_markdown, settings_reference
 
     text = (Path(__file__).parents[1] / "docs" / "settings.md").read_text()
-    assert text.endswith(settings_markdown()), "docs/settings.md is stale: regenerate it (see its top)"
+    assert settings_markdown() in text, "docs/settings.md is stale: regenerate it (see its top)"
+    assert text.endswith(experiment_settings_markdown()), "docs/settings.md's experiment keys are stale"
     keys = [s["key"] for s in settings_reference()]
     assert len(keys) == len(set(keys)) and all(s["doc"] for s in settings_reference())
+    experiment = settings_rows(Experiment)
+    assert [s["key"] for s in experiment] == [f.name for f in dataclasses.fields(Experiment)]
+    assert all(s["doc"] for s in experiment)
+    unranged = {s["key"] for s in settings_reference() if not s["range"]}
+    assert unranged == {"terrain", "terrain_changes", "tiles.state_ranges"}, "a setting without a range"
 
 
 def test_every_run_setting_reaches_the_run_through_the_command_line() -> None:

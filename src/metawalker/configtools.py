@@ -5,13 +5,22 @@ fields, converts lists to tuples, checks types (int, float, str, bool, tuples,
 nested dataclasses) and lets the dataclass's own ``__post_init__`` check values.
 Every error is a :class:`ConfigError` whose message starts with the dotted path
 of the offending key, e.g. ``run.learner.alpha: must be in (0, 1], got 2``.
+
+The schema of every settings dataclass is declared here too: :func:`setting` gives a field
+its unit, one-line doc and range (:class:`Range`), :func:`setting_docs` reads them back
+and :func:`check_settings` checks an instance against them. The run, the learner, the tile
+coder, the robot's logic and the experiment files all declare their settings this way, and
+the command line, the Gymnasium environment, TOML, the policy file and ``docs/settings.md``
+read them from there.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
+from dataclasses import dataclass
 from typing import Any, TypeVar
 
 T = TypeVar("T")
@@ -139,3 +148,159 @@ def lazy_exports(package: str, homes: dict[str, str], namespace: dict[str, Any])
         return sorted({*namespace, *homes})
 
     return getattr_, dir_
+
+
+@dataclass(frozen=True)
+class Range:
+    """The values a setting takes: numbers between ``low`` and ``high`` (each bound included
+    unless ``low_open``/``high_open``; ``None``: no bound), or one of ``choices`` (strings).
+
+    :param low: the smallest value (or the open bound with ``low_open``); ``None``: none.
+    :param high: the largest value (or the open bound with ``high_open``); ``None``: none.
+    :param low_open: ``low`` itself is refused.
+    :param high_open: ``high`` itself is refused.
+    :param choices: the allowed strings, instead of bounds.
+    :param integer: whole numbers only (``int`` values, not ``bool``); otherwise any finite number.
+    """
+
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+    choices: tuple[str, ...] | None = None
+    integer: bool = False
+
+    def text(self) -> str:
+        """The range as written in messages and docs: ``(0, 100]``, ``[1, 1e+09]``, ``walk, cot``."""
+        if self.choices is not None:
+            return ", ".join(self.choices)
+        low = "-inf" if self.low is None else _bound(self.low)
+        high = "inf" if self.high is None else _bound(self.high)
+        left = "(" if self.low_open or self.low is None else "["
+        right = ")" if self.high_open or self.high is None else "]"
+        return f"{left}{low}, {high}{right}"
+
+    def contains(self, value: Any) -> bool:
+        """Whether ``value`` is in the range (of the right kind: a string, an integer, a finite number)."""
+        if self.choices is not None:
+            return isinstance(value, str) and value in self.choices
+        if isinstance(value, bool) or not isinstance(value, int if self.integer else int | float):
+            return False
+        if not math.isfinite(value):
+            return False
+        if self.low is not None and (value <= self.low if self.low_open else value < self.low):
+            return False
+        return self.high is None or (value < self.high if self.high_open else value <= self.high)
+
+    def must(self, unit: str = "") -> str:
+        """What a value must be, for an error message: ``in (0, 100] N m``, ``an integer in [1, 16]``."""
+        if self.choices is not None:
+            return f"one of {self.text()}"
+        return f"{'an integer ' if self.integer else ''}in {self.text()}{' ' + unit if unit else ''}"
+
+    def check(self, field: str, value: Any, unit: str = "") -> None:
+        """Raise :class:`FieldError` naming ``field`` and the range unless ``value`` is in it."""
+        if not self.contains(value):
+            raise FieldError(field, f"must be {self.must(unit)}, got {value!r}")
+
+
+def _bound(x: float) -> str:
+    """A range's bound as written: ``2^63 - 1`` for the largest seed, ``2^28`` for a large power of
+    two, else ``%g`` (``1e+09``, ``0.5``)."""
+    if isinstance(x, int) and x > 2**32 and (x + 1).bit_count() == 1:
+        return f"2^{(x + 1).bit_length() - 1} - 1"
+    if isinstance(x, int) and x >= 2**16 and x.bit_count() == 1:
+        return f"2^{x.bit_length() - 1}"
+    return f"{x:g}"
+
+
+def setting(
+    default: Any,
+    unit: str,
+    doc: str,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    low_open: bool = False,
+    high_open: bool = False,
+    choices: tuple[str, ...] | None = None,
+) -> Any:
+    """A dataclass field with its unit, one-line doc and range (:class:`Range`) in the field's
+    metadata. Without ``low``, ``high`` or ``choices`` the setting declares no range (its checks,
+    if any, are its class's code); an ``int`` field's range takes whole numbers only."""
+    declared = (low, high, choices) != (None, None, None)
+    bounds = Range(low, high, low_open, high_open, choices) if declared else None
+    return dataclasses.field(default=default, metadata={"unit": unit, "doc": doc, "range": bounds})
+
+
+def setting_docs(cls: type) -> dict[str, dict[str, Any]]:
+    """``{name: {"default", "unit", "doc", "type", "range"}}`` of the settings of a dataclass
+    (``range``: its :class:`Range`, or ``None``)."""
+    out = {}
+    for f in dataclasses.fields(cls):
+        if "doc" in f.metadata:
+            bounds = f.metadata["range"]
+            if bounds is not None and f.type in ("int", int, "tuple[int, ...]"):
+                bounds = dataclasses.replace(bounds, integer=True)
+            out[f.name] = {
+                "default": f.default,
+                "unit": f.metadata["unit"],
+                "doc": f.metadata["doc"],
+                "type": f.type,
+                "range": bounds,
+            }
+    return out
+
+
+def check_settings(obj: Any) -> None:
+    """Raise :class:`FieldError` (naming the field and its range) for the first setting of the
+    dataclass ``obj`` outside its declared range; a tuple's range is each of its values'
+    (named ``field[i]``)."""
+    for name, d in setting_docs(type(obj)).items():
+        if d["range"] is not None:
+            value = getattr(obj, name)
+            if isinstance(value, tuple):
+                for i, v in enumerate(value):
+                    d["range"].check(f"{name}[{i}]", v, d["unit"])
+            else:
+                d["range"].check(name, value, d["unit"])
+
+
+def require_range(
+    field: str, value: Any, low: float, high: float, unit: str = "", low_open: bool = False
+) -> None:
+    """Raise :class:`FieldError` unless ``value`` is a finite number in [low, high] (or (low, high]),
+    for a number that is not a declared setting (those check their :class:`Range`)."""
+    Range(low, high, low_open=low_open).check(field, value, unit)
+
+
+def settings_rows(cls: type, prefix: str = "", instance: Any = None) -> list[dict[str, Any]]:
+    """The declared settings of dataclass ``cls`` as rows ``{"key", "default", "unit", "range",
+    "doc"}`` in declaration order: ``key`` prefixed (``learner.alpha``), ``default`` JSON-ready
+    (``None`` for a required setting; ``instance``'s value instead, where given), ``range`` as
+    text (``""``: none declared)."""
+    rows = []
+    for name, d in setting_docs(cls).items():
+        if instance is not None:
+            default = to_dict(getattr(instance, name))
+        else:
+            default = None if d["default"] is dataclasses.MISSING else to_dict(d["default"])
+        bounds = d["range"].text() if d["range"] is not None else ""
+        rows.append(
+            {"key": prefix + name, "default": default, "unit": d["unit"], "range": bounds, "doc": d["doc"]}
+        )
+    return rows
+
+
+def settings_table(rows: list[dict[str, Any]]) -> str:
+    """Rows of :func:`settings_rows` as a Markdown table (``docs/settings.md``)."""
+    import json
+    import re
+
+    lines = ["| setting | default | unit | range | what |", "|---|---|---|---|---|"]
+    for s in rows:
+        default = "required" if s["default"] is None else f"`{json.dumps(s['default'])}`"
+        doc = re.sub(r":\w+:`~?([^`]+)`", r"`\1`", s["doc"]).replace("``", "`").replace("|", "\\|")
+        bounds = f"`{s['range']}`" if s["range"] else "-"
+        lines.append(f"| `{s['key']}` | {default} | {s['unit'] or '-'} | {bounds} | {doc} |")
+    return "\n".join(lines) + "\n"

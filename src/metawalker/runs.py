@@ -23,37 +23,34 @@ from __future__ import annotations
 
 import csv
 import io
-import re
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from metawalker import __version__
-from metawalker.configtools import ConfigError, FieldError, from_dict, to_dict
-from metawalker.control.gains import RESIDUAL_DEFAULTS, RESIDUAL_RANGES, residual_inner_pd, residual_offsets
+from metawalker.configtools import settings_rows, settings_table, to_dict
 from metawalker.io.files import write_json_atomic, write_text_atomic
 from metawalker.io.policyfile import Policy, save_policy
+from metawalker.io.runconfig import OMITTED_AT_DEFAULT as OMITTED_AT_DEFAULT
+from metawalker.io.runconfig import PRESETS as PRESETS
+from metawalker.io.runconfig import RANDOMIZE as RANDOMIZE
+from metawalker.io.runconfig import Preset as Preset
+from metawalker.io.runconfig import RunConfig as RunConfig
+from metawalker.io.runconfig import TerrainChange as TerrainChange
+from metawalker.io.runconfig import expand_preset as expand_preset
 from metawalker.learning.qlambda import LearnerParams, LearningController, QLambdaAgent, WeightInit
 from metawalker.learning.tilecoding import TileCoder, TileCodingConfig
-from metawalker.robot.logic import GaitLogic
 from metawalker.robot.terrain import TileTerrain, parse_terrain
 from metawalker.sim.machine import run_platform
 from metawalker.sim.walker import Walker
 from metawalker.task.episode import Episode, EpisodeSummary, run_episode
-from metawalker.task.perturbations import CONDITIONS, PerturbedEpisodes, condition
+from metawalker.task.perturbations import PerturbedEpisodes, condition
 from metawalker.task.spec import (
-    GAIT_SETTINGS,
-    MAX_MINUTES,
-    MAX_SEED,
     TaskSpec,
-    require_range,
-    require_terrain,
-    setting,
-    setting_docs,
 )
 
 
@@ -113,202 +110,6 @@ CURVE_FIELDS = tuple(c.name for c in CURVE)
 def read_curve_row(row: dict[str, str]) -> dict[str, Any]:
     """A ``curve.csv`` row (``csv.DictReader``'s) as typed values by column name."""
     return {c.name: c.read(row) for c in CURVE}
-
-
-RANDOMIZE = ("none", *(c for c in CONDITIONS if c != "nominal"))
-"""What a learning session may randomise: nothing, one perturbation or the mix."""
-
-
-OMITTED_AT_DEFAULT = {
-    "randomize": "none",
-    "motor_lag_ms": 0.0,
-    **{name: getattr(GaitLogic, name) for name in GAIT_SETTINGS},
-    **RESIDUAL_DEFAULTS,
-}
-"""Settings added after runs were published: written to run files (and so to run ids) only when
-they differ from these defaults."""
-
-
-@dataclass(frozen=True)
-class Preset:
-    """A named bundle of run settings, beyond the paper's learner.
-
-    :param name: the name (``--preset NAME``, ``[run] preset = "NAME"``).
-    :param reason: why, in one line.
-    :param settings: the run settings it sets (nested tables as dicts, e.g. ``learner``).
-    """
-
-    name: str
-    reason: str
-    settings: dict[str, Any]
-
-
-_RESIDUAL = {"residual_pd_nm": 2.0, "learner": {"n_actions": 21, "init_low": 0.0, "init_high": 0.0}}
-_ROBUST_PD = {"residual_pd_kp": 40.0, "residual_pd_kd": 2.0, "residual_pd_reference_rad": 0.7}
-_CHEAP_PD = {"residual_pd_kp": 15.0}
-
-PRESETS: dict[str, Preset] = {
-    p.name: p
-    for p in (
-        Preset("paper", "the paper's learner as published: every default", {}),
-        Preset(
-            "footstep030",
-            "a heel strike needs a 0.3 m step: no reward for the short stumbling steps that end on tiles",
-            {"min_step_length_m": 0.3},
-        ),
-        Preset(
-            "residual",
-            "learn an offset of +-2 N m on Meta's PD (in the loop at 2 kHz), starting at the PD's own walk",
-            _RESIDUAL,
-        ),
-        Preset(
-            "residual_robust",
-            "the residual on the gain grid's most tile-robust PD (Kp 40, Kd 2, reference 0.7 rad)",
-            _RESIDUAL | _ROBUST_PD,
-        ),
-        Preset(
-            "residual_cheap",
-            "the residual on the gain grid's cheapest PD (Kp 15, Kd 3, reference 0.6 rad), for the CoT",
-            _RESIDUAL | _CHEAP_PD,
-        ),
-    )
-}
-"""The presets, by name. A preset is expanded into its settings before a run's id is made,
-so a preset and its settings spelled out give the same run."""
-
-
-def expand_preset(data: dict[str, Any], path: str = "run") -> dict[str, Any]:
-    """``data`` with its ``preset`` key replaced by the preset's settings (``data``'s own
-    settings win; nested tables are merged key by key)."""
-    name = data["preset"]
-    if not isinstance(name, str) or name not in PRESETS:
-        raise ConfigError(f"{path}.preset: unknown preset {name!r} (the presets: {', '.join(PRESETS)})")
-    out = {k: v for k, v in data.items() if k != "preset"}
-    for key, value in PRESETS[name].settings.items():
-        if isinstance(value, dict) and isinstance(out.get(key, {}), dict):
-            out[key] = value | out.get(key, {})
-        else:
-            out.setdefault(key, value)
-    return out
-
-
-@dataclass(frozen=True)
-class TerrainChange:
-    """Switch the floor during learning, without telling the learner.
-
-    :param at_minutes: simulated learning minutes after which the new floor applies.
-    :param terrain: the new floor (command-line form, e.g. ``ramp:2``).
-    """
-
-    at_minutes: float
-    terrain: str
-
-    def __post_init__(self) -> None:
-        require_range("at_minutes", self.at_minutes, 0.0, MAX_MINUTES, "min")
-        require_terrain("terrain", self.terrain)
-
-
-@dataclass(frozen=True)
-class RunConfig(TaskSpec):
-    """Everything that defines one learning session.
-
-    The task's settings (problem, terrain, control rate, physics step, footstep
-    and time limits, torque limit, walk footstep reward) are inherited from
-    :class:`metawalker.task.TaskSpec`, where each is declared with its unit and doc.
-
-    Its own settings that the command line takes (``seed``, ``minutes``, ``randomize``) are
-    declared with :func:`~metawalker.task.spec.setting` too, with their unit, doc and range.
-
-    :param terrain_changes: floors that replace the terrain during learning.
-    :param test_every: a test run after every this many learning runs (20).
-    :param learner: Watkins' Q(lambda) and exploration parameters.
-    :param tiles: the tile coder.
-    :param residual_pd_nm: 0 (the paper): the learned action is the hip torque. Above 0:
-        Meta's PD runs in the physics loop at 2 kHz and the learned action, chosen at the
-        control rate, is an offset in [-residual_pd_nm, +residual_pd_nm] N m added to its
-        torque before the motor's clip (``learner.n_actions`` offsets, odd so that 0 is one,
-        ordered 0 first, so that equal initial weights start at the PD's own walk).
-    :param residual_pd_kp: the residual's PD gain on the inter-thigh angle (N m/rad).
-    :param residual_pd_kd: its gain on the angle's rate (N m s/rad).
-    :param residual_pd_reference_rad: its reference lead of the swing thigh (rad).
-    """
-
-    seed: int = setting(0, "", "seed of the weights, exploration and floors", low=0, high=MAX_SEED)
-    minutes: float = setting(
-        60.0, "min", "simulated minutes of learning", low=0.0, low_open=True, high=MAX_MINUTES
-    )
-    terrain_changes: tuple[TerrainChange, ...] = ()
-    test_every: int = 20
-    learner: LearnerParams = field(default_factory=LearnerParams)
-    tiles: TileCodingConfig = field(default_factory=TileCodingConfig)
-    randomize: str = setting(
-        "none",
-        "",
-        "learn on robots drawn anew every learning run (domain randomisation), on the level floor: "
-        "mix, or one perturbation of 'metawalker transfer'; none: the paper",
-        choices=RANDOMIZE,
-    )
-    residual_pd_nm: float = RESIDUAL_DEFAULTS["residual_pd_nm"]
-    residual_pd_kp: float = RESIDUAL_DEFAULTS["residual_pd_kp"]
-    residual_pd_kd: float = RESIDUAL_DEFAULTS["residual_pd_kd"]
-    residual_pd_reference_rad: float = RESIDUAL_DEFAULTS["residual_pd_reference_rad"]
-
-    def __post_init__(self) -> None:
-        super().__post_init__()  # the declared ranges (seed, minutes, randomize too), the task's checks
-        if self.test_every < 1:
-            raise FieldError("test_every", f"must be >= 1, got {self.test_every}")
-        if self.randomize != "none" and (self.terrain != "flat" or self.terrain_changes):
-            raise FieldError(
-                "randomize",
-                f"draws its robots on the level floor: needs terrain = 'flat' and no terrain_changes, "
-                f"got terrain {self.terrain!r}" + (" with terrain_changes" if self.terrain_changes else ""),
-            )
-
-        require_range("residual_pd_nm", self.residual_pd_nm, 0.0, self.torque_limit_nm, "N m")
-        for name, (low, high, unit) in RESIDUAL_RANGES.items():
-            require_range(name, getattr(self, name), low, high, unit)
-        if self.residual_pd_nm > 0 and self.learner.n_actions % 2 == 0:
-            raise FieldError(
-                "learner.n_actions",
-                f"must be odd with a residual on the PD (so that an offset of 0 is an action), "
-                f"got {self.learner.n_actions}",
-            )
-
-    def actions(self) -> np.ndarray:
-        """The learner's actions (N m): hip torques evenly spaced over [-limit, limit] (the
-        paper), or with a residual the offsets on Meta's PD, 0 first, then -d, +d, -2d, ..."""
-        if self.residual_pd_nm <= 0:
-            return self.learner.actions(self.torque_limit_nm)
-        return residual_offsets(self.learner.n_actions, self.residual_pd_nm)
-
-    def inner_pd(self) -> tuple | None:
-        """What the learned controller hands the Walker: ``None``, or Meta's PD with the residual."""
-        return residual_inner_pd(self.to_dict())
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any], path: str = "run") -> RunConfig:
-        """Build from a plain dict; errors name the key path (e.g. ``run.learner.alpha``).
-
-        A ``preset`` key names a bundle of settings (:data:`PRESETS`) expanded first; the
-        dict's own settings override the preset's. Older files kept the torque limit as
-        ``learner.torque_limit_nm``; it is read there too.
-        """
-        if "preset" in data:
-            data = expand_preset(data, path)
-        learner = data.get("learner")
-        if isinstance(learner, dict) and "torque_limit_nm" in learner:
-            data = dict(data, learner={k: v for k, v in learner.items() if k != "torque_limit_nm"})
-            data.setdefault("torque_limit_nm", learner["torque_limit_nm"])
-        return from_dict(cls, data, path)
-
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON/TOML-ready dict; the settings of :data:`OMITTED_AT_DEFAULT` only when set,
-        so the runs from before they existed keep their ids."""
-        data = to_dict(self)
-        for name, default in OMITTED_AT_DEFAULT.items():
-            if data[name] == default:
-                del data[name]
-        return data
 
 
 @dataclass
@@ -691,13 +492,6 @@ def curve_csv(curve: list[TestResult]) -> str:
     return buf.getvalue()
 
 
-def _param_docs(cls: type) -> dict[str, str]:
-    """``{name: text}`` of the ``:param name: text`` entries of a class's docstring, one line each."""
-    doc = cls.__doc__ or ""
-    found = re.findall(r":param (\w+):(.*?)(?=\n\s*:param |\Z)", doc, flags=re.S)
-    return {name: " ".join(text.split()) for name, text in found}
-
-
 def settings_reference() -> list[dict[str, Any]]:
     """Every run setting, declared once in the run configuration's dataclasses: ``{"key", "default",
     "unit", "range", "doc"}`` each (``range``: the declared range as text, ``""`` where a setting
@@ -706,42 +500,16 @@ def settings_reference() -> list[dict[str, Any]]:
     The key is what a TOML ``[run]`` table, ``metawalker learn --set KEY=VALUE`` and the policy
     file's config take; ``docs/settings.md`` is this list (``tests/test_settings.py`` checks it).
     """
-    from dataclasses import fields as dataclass_fields
-
-    declared = setting_docs(RunConfig)
-    docs = _param_docs(RunConfig)
-    run = RunConfig()
-    out: list[dict[str, Any]] = []
-    for f in dataclass_fields(RunConfig):
-        if f.name in ("learner", "tiles"):
-            cls = LearnerParams if f.name == "learner" else TileCodingConfig
-            nested = _param_docs(cls)
-            for g in dataclass_fields(cls):
-                value = to_dict(getattr(getattr(run, f.name), g.name))
-                key = f"{f.name}.{g.name}"
-                out.append({"key": key, "default": value, "unit": "", "range": "", "doc": nested[g.name]})
-            continue
-        if f.name in declared:
-            d = declared[f.name]
-            unit, doc, bounds = d["unit"], d["doc"], d["range"].text() if d["range"] is not None else ""
-        else:
-            unit, doc, bounds = "", docs[f.name], ""
-        default = to_dict(getattr(run, f.name))
-        out.append({"key": f.name, "default": default, "unit": unit, "range": bounds, "doc": doc})
-    return out
+    rows = settings_rows(RunConfig, instance=RunConfig())
+    nested = {"learner": LearnerParams, "tiles": TileCodingConfig}
+    at = next(i for i, r in enumerate(rows) if r["key"] == "randomize")  # where the tables sit
+    tables = [row for name, cls in nested.items() for row in settings_rows(cls, f"{name}.")]
+    return [*rows[:at], *tables, *rows[at:]]
 
 
 def settings_markdown() -> str:
     """:func:`settings_reference` as the Markdown table of ``docs/settings.md``."""
-    import json
-
-    lines = ["| setting | default | unit | range | what |", "|---|---|---|---|---|"]
-    for s in settings_reference():
-        default = json.dumps(s["default"])
-        doc = re.sub(r":\w+:`~?([^`]+)`", r"`\1`", s["doc"]).replace("``", "`").replace("|", "\\|")
-        bounds = f"`{s['range']}`" if s["range"] else "-"
-        lines.append(f"| `{s['key']}` | `{default}` | {s['unit'] or '-'} | {bounds} | {doc} |")
-    return "\n".join(lines) + "\n"
+    return settings_table(settings_reference())
 
 
 __all__ = [

@@ -15,6 +15,7 @@ from metawalker.commands.common import (
     spec_values,
     task_setting_names,
 )
+from metawalker.control.gains import RESIDUAL_DEFAULTS
 
 
 def cmd_learn(args: argparse.Namespace) -> int:
@@ -113,8 +114,10 @@ def cmd_learn(args: argparse.Namespace) -> int:
     return 130 if result.summary["interrupted"] else 0
 
 
-SESSION_SETTINGS = ("seed", "minutes", "randomize")
-"""The learning session's own settings (``RunConfig``'s, beyond the task's) with an option of ``learn``."""
+SESSION_SETTINGS = ("seed", "minutes", "randomize", "test_every", *RESIDUAL_DEFAULTS)
+"""The learning session's own settings (``RunConfig``'s, beyond the task's) with an option of ``learn``:
+all but ``terrain_changes``, a list of tables (``--set`` or TOML), and the learner's and tile coder's
+(``--set learner.KEY=...``)."""
 
 
 def register_learn(sub: Any) -> None:
@@ -125,7 +128,7 @@ def register_learn(sub: Any) -> None:
     spec_options(lp, ("seed",), "the --from policy's, else ", RunConfig)
     spec_options(lp, ("minutes",), "", RunConfig)
     lp.add_argument("--force-rate", action="store_true", help="continue a policy at another rate")
-    spec_options(lp, ("randomize",), "the --from policy's, else ", RunConfig)
+    spec_options(lp, ("randomize", "test_every", *RESIDUAL_DEFAULTS), "the --from policy's, else ", RunConfig)
     lp.add_argument(
         "--preset",
         choices=list(PRESETS),

@@ -82,18 +82,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "control_hz": walker.control_hz,
         "pd_rate_hz": walker.pd_rate_hz,
         "duration_s": args.duration,
-        "footsteps": summary.footsteps,
-        "distance_m": summary.distance_m,
-        "time_s": summary.time_s,
-        "hip_speed_mps": summary.hip_speed_mps,
-        "motor_work_j": summary.motor_work_j,
-        "cost_of_transport": summary.cost_of_transport,
-        "positive_work_j": summary.positive_work_j,
-        "positive_work_cost_of_transport": summary.positive_work_cost_of_transport,
-        "step_length_m": summary.mean_step_length_m,
+        **{k: v for k, v in summary.to_dict().items() if k != "return"},  # no reward scheme, no return
         "step_length_spread_m": spread(summary.step_lengths_m) if summary.step_lengths_m else None,
         "step_frequency_hz": summary.footsteps / summary.time_s if summary.time_s else 0.0,
-        "ended_by": summary.ended_by,
     }
     if coder is not None:
         result["state_outside_tile_ranges"] = coder.outside_ranges(np.array(states))

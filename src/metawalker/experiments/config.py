@@ -42,16 +42,25 @@ got 'many'``).
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from metawalker.configtools import ConfigError, FieldError, from_dict
+from metawalker.configtools import (
+    ConfigError,
+    FieldError,
+    check_settings,
+    from_dict,
+    setting,
+    settings_rows,
+    settings_table,
+)
 from metawalker.robot.terrain import MAX_RAMP_START_M, MAX_SEED
-from metawalker.runs import MAX_MINUTES, RunConfig
+from metawalker.runs import RunConfig
 from metawalker.task.rewards import PROBLEMS
-from metawalker.task.spec import require_range, require_terrain
+from metawalker.task.spec import MAX_MINUTES, require_range, require_terrain
 
 MAX_SEEDS = 1000
 """The most seeds of one experiment (the paper uses 50; each is a learning run)."""
@@ -61,6 +70,10 @@ MAX_TRANSFER_TOP = 100
 """The most download candidates per problem."""
 MAX_TRANSFER_EPISODES = 10_000
 """The most transfer episodes per download candidate."""
+MAX_TILE_HEIGHT_CM = 20.0
+"""The highest tiles of a robustness experiment (cm): a third of Meta's leg."""
+MAX_SLOPE_DEG = 15.0
+"""The steepest ramp of a ramp experiment (degrees, up or down)."""
 
 KINDS = ("learning", "robustness", "ramp")
 
@@ -76,75 +89,112 @@ ALL_SECTIONS = (*REPORT_SECTIONS["learning"], "long_runs")
 
 @dataclass(frozen=True)
 class Experiment:
-    """One experiment of the paper (or of the user).
+    """One experiment of the paper (or of the user): the keys of an ``[experiment]`` table, each
+    declared with its unit, doc and range (``docs/settings.md``); ``robustness`` keys act only in
+    a robustness experiment, ``ramp`` keys only in a ramp experiment."""
 
-    :param name: short name; also the name of its section in the report.
-    :param kind: ``learning`` (problems x seeds), ``robustness`` (x tile heights,
-        then an evaluation against the PD controller) or ``ramp`` (flat, then a
-        ramp without notice).
-    :param description: one line for the report.
-    :param problems: optimization problems to learn.
-    :param seeds: number of seeds (0..N-1) or an explicit list.
-    :param minutes: simulated learning minutes per run (for ``ramp``: after the ramp appears).
-    :param terrain: the floor for ``learning`` runs.
-    :param heights_cm: ``robustness``: maximum tile heights (cm).
-    :param eval_floors: ``robustness``: random floors each controller is tested on.
-    :param eval_seed: ``robustness``: seed of those floors.
-    :param verdict_floors: ``robustness``: after the sweep, test the same controllers again on the
-        first this many floors of ``eval_seed`` (more than ``eval_floors``; the runs' own floors come
-        first) and judge learned against PD on them (:mod:`metawalker.experiments.floors`); not part
-        of the run ids, so raising it tests again without learning again. 0: judge on ``eval_floors``.
-    :param curriculum_cm: ``robustness``: tile heights (cm) learned first, in this order, each for
-        ``curriculum_minutes``, before the experiment's height for the rest of ``minutes`` (a
-        curriculum of heights on the same run's floors; empty: its height from the start).
-    :param curriculum_minutes: ``robustness``: simulated minutes at each height of ``curriculum_cm``.
-    :param slopes_deg: ``ramp``: ramp slopes (degrees, positive uphill).
-    :param flat_minutes: ``ramp``: minutes on the flat floor before the ramp.
-    :param ramp_start_m: ``ramp``: where the ramp starts (m).
-    :param report: the report's sections for this experiment (``learning``: any of
-        ``curves``, ``performance`` (Table II), ``learning_speed``, ``ranking``,
-        ``long_runs``; default the first four); robustness and ramp experiments
-        have their own section.
-    :param transfer_top: ``ranking``: walkers per problem, best first on the nominal
-        ranking, tested under the transfer mix for the download candidates table
-        (0: no table). 3 by default: the quick reproduction's table costs about a
-        minute on 2 cores.
-    :param transfer_episodes: ``ranking``: mix episodes per candidate (default 20).
-    :param transfer_seed: ``ranking``: seed of the candidates' drawn robots (the same
-        robots for every candidate).
-    """
-
-    name: str
-    kind: str = "learning"
-    description: str = ""
-    problems: tuple[str, ...] = ("walk",)
-    seeds: int | tuple[int, ...] = 1
-    minutes: float = 60.0
-    terrain: str = "flat"
-    heights_cm: tuple[float, ...] = ()
-    eval_floors: int = 20
-    eval_seed: int = 1000
-    verdict_floors: int = 0
-    curriculum_cm: tuple[float, ...] = ()
-    curriculum_minutes: float = 20.0
-    slopes_deg: tuple[float, ...] = ()
-    flat_minutes: float = 30.0
-    ramp_start_m: float = 2.0
-    report: tuple[str, ...] = ()
-    transfer_top: int = 3
-    transfer_episodes: int = 20
-    transfer_seed: int = 0
+    name: str = setting(
+        dataclasses.MISSING, "", "short name (letters, digits, '-', '_'); the title of its report section"
+    )
+    kind: str = setting(
+        "learning",
+        "",
+        "learning (problems x seeds), robustness (x tile heights, then an evaluation against the PD "
+        "controller) or ramp (flat, then a ramp without notice)",
+        choices=KINDS,
+    )
+    description: str = setting("", "", "one line for the report")
+    problems: tuple[str, ...] = setting(("walk",), "", "optimization problems to learn", choices=PROBLEMS)
+    seeds: int | tuple[int, ...] = setting(
+        1, "", f"number of seeds (0..N-1, N in [1, {MAX_SEEDS}]) or a list of that many distinct seeds"
+    )
+    minutes: float = setting(
+        60.0,
+        "min",
+        "simulated learning minutes per run (ramp: after the ramp appears)",
+        low=0.0,
+        low_open=True,
+        high=MAX_MINUTES,
+    )
+    terrain: str = setting("flat", "", "the floor of learning runs, as --terrain takes it")
+    heights_cm: tuple[float, ...] = setting(
+        (), "cm", "robustness: maximum tile heights", low=0.0, high=MAX_TILE_HEIGHT_CM
+    )
+    eval_floors: int = setting(
+        20, "floors", "robustness: random floors each controller is tested on", low=1, high=MAX_EVAL_FLOORS
+    )
+    eval_seed: int = setting(1000, "", "robustness: seed of those floors", low=0, high=MAX_SEED)
+    verdict_floors: int = setting(
+        0,
+        "floors",
+        "robustness: after the sweep, test the same controllers again on the first this many floors of "
+        "eval_seed (more than eval_floors; the runs' own floors come first) and judge learned against PD "
+        "on them; not part of the run ids, so raising it tests again without learning again; 0: judge "
+        "on eval_floors",
+        low=0,
+        high=MAX_EVAL_FLOORS,
+    )
+    curriculum_cm: tuple[float, ...] = setting(
+        (),
+        "cm",
+        "robustness: tile heights learned first, in this order, each for curriculum_minutes, before the "
+        "experiment's height for the rest of minutes (empty: its height from the start)",
+        low=0.0,
+        low_open=True,
+        high=MAX_TILE_HEIGHT_CM,
+    )
+    curriculum_minutes: float = setting(
+        20.0,
+        "min",
+        "robustness: simulated minutes at each height of curriculum_cm (at most minutes / (stages + 1))",
+        low=0.0,
+        low_open=True,
+        high=MAX_MINUTES,
+    )
+    slopes_deg: tuple[float, ...] = setting(
+        (), "deg", "ramp: ramp slopes (positive uphill)", low=-MAX_SLOPE_DEG, high=MAX_SLOPE_DEG
+    )
+    flat_minutes: float = setting(
+        30.0,
+        "min",
+        "ramp: minutes on the flat floor before the ramp (with minutes, at most the longest session)",
+        low=0.0,
+        low_open=True,
+        high=MAX_MINUTES,
+    )
+    ramp_start_m: float = setting(2.0, "m", "ramp: where the ramp starts", low=0.0, high=MAX_RAMP_START_M)
+    report: tuple[str, ...] = setting(
+        (),
+        "",
+        "the report's sections for a learning experiment (default: curves, performance, learning_speed, "
+        "ranking; long_runs: the convergence plot); robustness and ramp experiments have their own",
+        choices=ALL_SECTIONS,
+    )
+    transfer_top: int = setting(
+        3,
+        "walkers",
+        "ranking: walkers per problem, best first on the nominal ranking, tested under the transfer mix "
+        "for the download candidates table (0: no table)",
+        low=0,
+        high=MAX_TRANSFER_TOP,
+    )
+    transfer_episodes: int = setting(
+        20, "episodes", "ranking: mix episodes per candidate", low=1, high=MAX_TRANSFER_EPISODES
+    )
+    transfer_seed: int = setting(
+        0,
+        "",
+        "ranking: seed of the candidates' drawn robots (the same for every candidate)",
+        low=0,
+        high=MAX_SEED,
+    )
 
     def __post_init__(self) -> None:
+        check_settings(self)
         if not self.name or not all(c.isalnum() or c in "-_" for c in self.name):
             raise FieldError("name", f"must be letters, digits, '-' or '_', got {self.name!r}")
-        if self.kind not in KINDS:
-            raise FieldError("kind", f"must be one of {', '.join(KINDS)}, got {self.kind!r}")
         if not self.problems:
             raise FieldError("problems", "needs at least one problem")
-        for i, p in enumerate(self.problems):
-            if p not in PROBLEMS:
-                raise FieldError(f"problems[{i}]", f"must be one of {', '.join(PROBLEMS)}, got {p!r}")
         n_seeds = self.seeds if isinstance(self.seeds, int) else len(self.seeds)
         if not 1 <= n_seeds <= MAX_SEEDS:
             raise FieldError(
@@ -155,7 +205,6 @@ class Experiment:
             raise FieldError(
                 "seeds", f"a list of seeds must be distinct, each in [0, 2^63 - 1], got {self.seeds}"
             )
-        require_range("minutes", self.minutes, 0.0, MAX_MINUTES, "min", low_open=True)
         require_terrain("terrain", self.terrain)
         allowed = ALL_SECTIONS if self.kind == "learning" else REPORT_SECTIONS[self.kind]
         for i, section in enumerate(self.report):
@@ -164,33 +213,15 @@ class Experiment:
                     f"report[{i}]",
                     f"a {self.kind} experiment's sections are {', '.join(allowed)}; got {section!r}",
                 )
-        if not 0 <= self.transfer_top <= MAX_TRANSFER_TOP:
-            raise FieldError("transfer_top", f"must be in [0, {MAX_TRANSFER_TOP}], got {self.transfer_top}")
-        if not 1 <= self.transfer_episodes <= MAX_TRANSFER_EPISODES:
-            raise FieldError(
-                "transfer_episodes", f"must be in [1, {MAX_TRANSFER_EPISODES}], got {self.transfer_episodes}"
-            )
-        if not 0 <= self.transfer_seed <= MAX_SEED:
-            raise FieldError("transfer_seed", f"must be in [0, 2^63 - 1], got {self.transfer_seed}")
         if self.kind == "robustness":
             if not self.heights_cm:
                 raise FieldError("heights_cm", "a robustness experiment needs tile heights")
-            for i, h in enumerate(self.heights_cm):
-                if not 0 <= h <= 20:
-                    raise FieldError(f"heights_cm[{i}]", f"must be in [0, 20] cm, got {h}")
-            if not 1 <= self.eval_floors <= MAX_EVAL_FLOORS:
-                raise FieldError("eval_floors", f"must be in [1, {MAX_EVAL_FLOORS}], got {self.eval_floors}")
-            if not 0 <= self.eval_seed <= MAX_SEED:
-                raise FieldError("eval_seed", f"must be in [0, 2^63 - 1], got {self.eval_seed}")
-            if self.verdict_floors and not self.eval_floors < self.verdict_floors <= MAX_EVAL_FLOORS:
+            if self.verdict_floors and not self.eval_floors < self.verdict_floors:
                 raise FieldError(
                     "verdict_floors",
                     f"must be 0 or more than eval_floors = {self.eval_floors} (at most {MAX_EVAL_FLOORS}), "
                     f"got {self.verdict_floors}",
                 )
-            for i, h in enumerate(self.curriculum_cm):
-                if not 0 < h <= 20:
-                    raise FieldError(f"curriculum_cm[{i}]", f"must be in (0, 20] cm, got {h}")
             if self.curriculum_cm:
                 stages = len(self.curriculum_cm)
                 require_range(
@@ -209,13 +240,9 @@ class Experiment:
         if self.kind == "ramp":
             if not self.slopes_deg:
                 raise FieldError("slopes_deg", "a ramp experiment needs slopes")
-            for i, s in enumerate(self.slopes_deg):
-                if not -15 <= s <= 15:
-                    raise FieldError(f"slopes_deg[{i}]", f"must be within +-15 degrees, got {s}")
             require_range(
                 "flat_minutes", self.flat_minutes, 0.0, MAX_MINUTES - self.minutes, "min", low_open=True
             )
-            require_range("ramp_start_m", self.ramp_start_m, 0.0, MAX_RAMP_START_M, "m")
 
     @property
     def sections(self) -> tuple[str, ...]:
@@ -343,3 +370,9 @@ def load_experiment(
     loaded = ExperimentFile(path=path, experiment=experiment, run=dict(data.get("run", {})))
     loaded.base_run()  # validate now, with the key path
     return loaded
+
+
+def experiment_settings_markdown() -> str:
+    """The keys of an ``[experiment]`` table (:class:`Experiment`'s declarations) as the Markdown
+    table of ``docs/settings.md``."""
+    return settings_table(settings_rows(Experiment))

@@ -98,6 +98,10 @@ def evaluation_floors(height_m: float, n_floors: int, seed: int, start: int = 0)
     return [terrain.draw_heights(np.random.default_rng([seed, k])) for k in range(start, n_floors)]
 
 
+FLOOR_MEASURES = ("footsteps", "ended_by", "hip_speed_mps", "cost_of_transport")
+"""What an evaluation records of each floor's walk (``EpisodeSummary.to_dict``'s keys)."""
+
+
 def evaluate_on_floors(
     controller: Controller, config: RunConfig, height_m: float, n_floors: int, seed: int, start: int = 0
 ) -> dict[str, Any]:
@@ -108,14 +112,7 @@ def evaluate_on_floors(
     for heights in evaluation_floors(height_m, n_floors, seed, start):
         episode.walker.set_tile_heights(heights)
         s = run_episode(episode, controller)
-        results.append(
-            {
-                "footsteps": s.footsteps,
-                "ended_by": s.ended_by,
-                "hip_speed_mps": s.hip_speed_mps,
-                "cost_of_transport": s.cost_of_transport,
-            }
-        )
+        results.append(s.to_dict(FLOOR_MEASURES))
     return floors_result(height_m, seed, results, config.max_footsteps, config.motor_lag_ms)
 
 

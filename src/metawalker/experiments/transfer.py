@@ -176,14 +176,8 @@ def long_walk(controller: Controller, spec: TaskSpec, seconds: float) -> dict[st
     robots = PerturbedEpisodes(walk_spec, condition("nominal", MIX))
     draw_rng, noise_rng = episode_generators(0, "nominal", 0)
     s = robots.run(controller, robots.draw(draw_rng), noise_rng)
-    walk = {
-        "seconds": seconds,
-        "footsteps": s.footsteps,
-        "time_s": s.time_s,
-        "ended_by": s.ended_by,
-        "speed_mps": s.hip_speed_mps,
-        "cost_of_transport": s.cost_of_transport,
-    }
+    walk = {"seconds": seconds} | s.to_dict(("footsteps", "time_s", "ended_by"))
+    walk |= {"speed_mps": s.hip_speed_mps} | s.to_dict(("cost_of_transport",))  # its records' name
     return walk | {"walked_all": walked_all(walk)}
 
 

@@ -72,8 +72,9 @@ import numpy as np
 
 from metawalker import __version__
 from metawalker.configtools import ConfigError, from_dict
-from metawalker.control.gains import RESIDUAL_DEFAULTS, RESIDUAL_RANGES, residual_inner_pd, residual_offsets
+from metawalker.control.gains import residual_inner_pd
 from metawalker.io.files import atomic_path
+from metawalker.io.runconfig import RunConfig
 from metawalker.learning.qlambda import GreedyPolicy, LearnerParams, QLambdaAgent, WeightInit
 from metawalker.learning.tilecoding import (
     MAX_TABLE_SIZE,
@@ -82,7 +83,7 @@ from metawalker.learning.tilecoding import (
     TileCodingConfig,
     action_tile_coords,
 )
-from metawalker.task.spec import GAIT_SETTINGS, MAX_MINUTES, TaskSpec, require_range, setting_docs
+from metawalker.task.spec import GAIT_SETTINGS, TaskSpec, setting_docs
 
 FORMAT = "metawalker-policy"
 FORMAT_VERSION = 2
@@ -103,33 +104,6 @@ ARRAYS_BY_VERSION = {
 """The arrays of each format version this module reads, with their dtypes."""
 BYTES_PER_WEIGHT = {"weights": 8, "changed_index": 4, "changed_value": 8}
 """Bytes per weight of the table's arrays: each unpacks to at most this times the weights it holds."""
-RUN_KEYS = (
-    "seed",
-    "minutes",
-    "terrain_changes",
-    "test_every",
-    "learner",
-    "tiles",
-    "randomize",
-    *RESIDUAL_DEFAULTS,
-)
-"""The keys of a run configuration besides the task's settings (``RunConfig``'s own fields)."""
-RANDOMIZE = (
-    "none",
-    "delay",
-    "sensor_noise",
-    "quantization",
-    "torque_ripple",
-    "motor_lag",
-    "masses",
-    "inertias",
-    "ankle_stiffness",
-    "friction",
-    "tiles",
-    "mix",
-)
-"""What a learning session may randomise (``metawalker.runs.RANDOMIZE``, spelled out here: the
-perturbations' module imports MuJoCo, which the on-board runtime's loader must not)."""
 
 
 class PolicyFileError(ValueError):
@@ -470,43 +444,24 @@ def _check_sizes(path: Path, meta: Any, sizes: dict[str, int], hint: str) -> Non
 def check_config(config: Any) -> TileCodingConfig:
     """Raise :class:`ConfigError` unless ``config`` is a valid run configuration; its tile coding.
 
-    The keys are a ``RunConfig``'s (the task's settings and :data:`RUN_KEYS`), each
-    checked as a ``RunConfig`` checks it, so a policy file's config is one that
-    ``metawalker learn`` could have run. (``RunConfig`` itself lives in a later room.)
+    The config is read as a :class:`~metawalker.io.runconfig.RunConfig` (every key known, every
+    value in its declared range, the run's own checks), so a policy file's config is one that
+    ``metawalker learn`` could have run. Older files kept the torque limit as
+    ``learner.torque_limit_nm``; it is read there too.
     """
+    return run_config(config).tiles
+
+
+def run_config(config: Any) -> RunConfig:
+    """A policy file's config as the :class:`~metawalker.io.runconfig.RunConfig` it records;
+    :class:`ConfigError` naming the key (``policy.config.KEY``) of the first problem."""
     if not isinstance(config, dict):
         raise ConfigError(f"policy.config: expected a table, got {config!r}")
-    learner = config.get("learner", {})
-    if isinstance(learner, dict) and "torque_limit_nm" in learner:  # the older files' place for it
-        learner = {k: v for k, v in learner.items() if k != "torque_limit_nm"}
-    task_keys = setting_docs(TaskSpec)
-    unknown = sorted(set(config) - set(task_keys) - set(RUN_KEYS))
-    if unknown:
-        known = ", ".join(sorted((*task_keys, *RUN_KEYS)))
-        raise ConfigError(f"policy.config.{unknown[0]}: unknown key (known keys: {known})")
-    from_dict(TaskSpec, {k: v for k, v in config.items() if k in task_keys}, "policy.config")
-    from_dict(LearnerParams, learner, "policy.config.learner")
-    seed = config.get("seed")
-    if not _int(seed):
-        raise ConfigError(f"policy.config.seed: expected an integer, got {seed!r}")
-    if not 0 <= seed < 2**63:
-        raise ConfigError(f"policy.config.seed: must be an integer in [0, 2^63), got {seed}")
-    try:
-        require_range("minutes", config.get("minutes", 60.0), 0.0, MAX_MINUTES, "min", low_open=True)
-    except ValueError as exc:
-        raise ConfigError(f"policy.config.{exc}") from None
-    test_every = config.get("test_every", 20)
-    if not (_int(test_every) and test_every >= 1):
-        raise ConfigError(f"policy.config.test_every: must be an integer >= 1, got {test_every!r}")
-    if config.get("randomize", "none") not in RANDOMIZE:
+    if "preset" in config:  # a preset is expanded before a run is made: a config never holds one
         raise ConfigError(
-            f"policy.config.randomize: must be one of {', '.join(RANDOMIZE)}, got {config['randomize']!r}"
+            "policy.config.preset: unknown key (a run's config holds its settings, not a preset)"
         )
-    if not isinstance(config.get("terrain_changes", []), list):
-        raise ConfigError(
-            f"policy.config.terrain_changes: expected a list, got {config['terrain_changes']!r}"
-        )
-    return from_dict(TileCodingConfig, config.get("tiles", {}), "policy.config.tiles")
+    return RunConfig.from_dict(config, "policy.config")
 
 
 def check_arrays(meta: dict[str, Any], data: dict[str, np.ndarray]) -> None:
@@ -520,29 +475,17 @@ def check_arrays(meta: dict[str, Any], data: dict[str, np.ndarray]) -> None:
     config = meta["config"]
     if not isinstance(config, dict):
         raise ValueError("config is not a table")
-    learner = from_dict(LearnerParams, config.get("learner", {}), "policy.config.learner")
-    tiles = from_dict(TileCodingConfig, config.get("tiles", {}), "policy.config.tiles")
-    declared = setting_docs(TaskSpec)
-    limit = config.get("torque_limit_nm", TaskSpec.torque_limit_nm)
-    for name in ("torque_limit_nm", *GAIT_SETTINGS):
-        if name in config:
-            declared[name]["range"].check(f"config.{name}", config[name], declared[name]["unit"])
+    run = run_config(config)
+    n_actions, limit, residual = run.learner.n_actions, run.torque_limit_nm, run.residual_pd_nm
     actions = data["actions"]
-    if actions.shape != (learner.n_actions,):
-        raise ValueError(f"{actions.size} actions, config.learner.n_actions is {learner.n_actions}")
+    if actions.shape != (n_actions,):
+        raise ValueError(f"{actions.size} actions, config.learner.n_actions is {n_actions}")
     if not np.all(np.isfinite(actions)) or np.any(np.abs(actions) > limit * (1 + 1e-9)):
         raise ValueError(f"actions must be finite torques within +-{limit:g} N m (config.torque_limit_nm)")
-    residual = config.get("residual_pd_nm", 0.0)
-    require_range("config.residual_pd_nm", residual, 0.0, float(limit), "N m")
-    for name, (low, high, unit) in RESIDUAL_RANGES.items():
-        if name in config:
-            require_range(f"config.{name}", config[name], low, high, unit)
     if residual > 0:
-        if learner.n_actions % 2 == 0 or not np.array_equal(
-            actions, residual_offsets(learner.n_actions, residual)
-        ):
+        if not np.array_equal(actions, run.actions()):
             raise ValueError(
-                f"actions must be the residual's {learner.n_actions} offsets within +-{residual:g} N m "
+                f"actions must be the residual's {n_actions} offsets within +-{residual:g} N m "
                 "(config.residual_pd_nm), 0 first"
             )
     elif np.any(np.diff(actions) <= 0):
@@ -555,6 +498,7 @@ def check_arrays(meta: dict[str, Any], data: dict[str, np.ndarray]) -> None:
     offsets = data["coder_offsets"]
     if not (np.all(np.isfinite(offsets)) and np.all((offsets >= 0) & (offsets < 1))):
         raise ValueError("coder_offsets must be in [0, 1) tile widths")
+    tiles = run.tiles
     want = np.array([*tiles.state_tiles, tiles.action_tiles])
     if data["coder_tiles"].shape != want.shape or np.any(data["coder_tiles"] != want):
         raise ValueError(f"coder_tiles {data['coder_tiles'].tolist()}, the config says {want.tolist()}")

@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from metawalker.configtools import FieldError
+from metawalker.configtools import FieldError, check_settings, setting
 from metawalker.learning.arithmetic import (
     I_LAST_EXPLORED,
     I_NTRACE,
@@ -67,46 +67,45 @@ than its motor; every control step evaluates Q for all of them."""
 class LearnerParams:
     """Parameters of Watkins' Q(lambda) and its exploration (the paper's values).
 
-    :param alpha: learning rate (0.25).
-    :param gamma: discount per control step (1.0).
-    :param lam: trace decay lambda (0.92).
-    :param epsilon: exploration rate at the start of learning (0.05).
-    :param epsilon_decay_per_s: epsilon is multiplied by this per simulated second
-        of learning (0.9999).
-    :param n_actions: number of discrete hip torques (60), evenly spaced over
-        the episode's [-torque limit, +torque limit].
-    :param trace_threshold: traces below this are dropped. *[choice]* 1e-3
-        (0.92^83: traces older than 83 greedy steps).
-    :param init_low: weights start uniform in [init_low, init_high] (0).
-    :param init_high: the top of that range (1).
+    Each field is a run setting (``learner.NAME``) declared with its range; the paper gives
+    every default but ``trace_threshold`` *[choice]*.
     """
 
-    alpha: float = 0.25
-    gamma: float = 1.0
-    lam: float = 0.92
-    epsilon: float = 0.05
-    epsilon_decay_per_s: float = 0.9999
-    n_actions: int = 60
-    trace_threshold: float = 1e-3
-    init_low: float = 0.0
-    init_high: float = 1.0
+    alpha: float = setting(0.25, "", "learning rate", low=0.0, low_open=True, high=1.0)
+    gamma: float = setting(1.0, "", "discount per control step", low=0.0, high=1.0)
+    lam: float = setting(0.92, "", "trace decay lambda", low=0.0, high=1.0)
+    epsilon: float = setting(0.05, "", "exploration rate at the start of learning", low=0.0, high=1.0)
+    epsilon_decay_per_s: float = setting(
+        0.9999,
+        "per s",
+        "epsilon is multiplied by this per simulated second of learning",
+        low=0.0,
+        low_open=True,
+        high=1.0,
+    )
+    n_actions: int = setting(
+        60,
+        "",
+        "number of discrete hip torques, evenly spaced over the episode's [-torque limit, +torque limit]",
+        low=2,
+        high=MAX_ACTIONS,
+    )
+    trace_threshold: float = setting(
+        1e-3,
+        "",
+        "traces below this are dropped [choice] (0.92^83: traces older than 83 greedy steps)",
+        low=0.0,
+        low_open=True,
+        high=1.0,
+        high_open=True,
+    )
+    init_low: float = setting(0.0, "", "weights start uniform in [init_low, init_high]", low=-1e9, high=1e9)
+    init_high: float = setting(1.0, "", "the top of that range (at least init_low)", low=-1e9, high=1e9)
 
     def __post_init__(self) -> None:
-        checks = [
-            ("alpha", 0 < self.alpha <= 1, "in (0, 1]"),
-            ("gamma", 0 <= self.gamma <= 1, "in [0, 1]"),
-            ("lam", 0 <= self.lam <= 1, "in [0, 1]"),
-            ("epsilon", 0 <= self.epsilon <= 1, "in [0, 1]"),
-            ("epsilon_decay_per_s", 0 < self.epsilon_decay_per_s <= 1, "in (0, 1]"),
-            ("n_actions", 2 <= self.n_actions <= MAX_ACTIONS, f"in [2, {MAX_ACTIONS}]"),
-            ("init_low", math.isfinite(self.init_low), "a finite number"),
-            ("init_high", math.isfinite(self.init_high), "a finite number"),
-            ("trace_threshold", 0 < self.trace_threshold < 1, "in (0, 1)"),
-            ("init_high", self.init_high >= self.init_low, ">= init_low"),
-        ]
-        for name, ok, what in checks:
-            if not ok:
-                raise FieldError(name, f"must be {what}, got {getattr(self, name)}")
+        check_settings(self)
+        if self.init_high < self.init_low:
+            raise FieldError("init_high", f"must be >= init_low = {self.init_low}, got {self.init_high}")
 
     def actions(self, torque_limit_nm: float) -> np.ndarray:
         """The discrete hip torques (N m), evenly spaced over [-limit, limit]."""

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from metawalker.configtools import FieldError
+from metawalker.configtools import FieldError, check_settings, setting
 from metawalker.robot.logic import STATE_NAMES  # the state's one layout (robot.logic.STATE_LAYOUT)
 
 DEFAULT_STATE_RANGES = (
@@ -54,6 +54,8 @@ by about 10 % and widened to include slow and standing states.
 
 MAX_TABLE_SIZE = 2**28
 """The largest weight table (weights): 2 GiB of float64."""
+MAX_TILINGS = 64
+"""The most tilings (the paper: 10)."""
 MAX_TILES = 1000
 """The most tiles per input range (the paper: 5 per state dimension, 6 over the torque): beyond it a
 tile is narrower than the sensors resolve, and the tile coordinates stay far inside 32 bits."""
@@ -61,38 +63,31 @@ tile is narrower than the sensors resolve, and the tile coordinates stay far ins
 
 @dataclass(frozen=True)
 class TileCodingConfig:
-    """Shape of the tile coder.
+    """Shape of the tile coder: each field a run setting (``tiles.NAME``) declared with its range."""
 
-    :param n_tilings: number of tilings (the paper: 10).
-    :param state_ranges: (low, high) per state dimension (rad, rad/s).
-    :param state_tiles: tiles per state dimension over its range.
-    :param action_tiles: tiles over the torque range.
-    :param table_size: number of weights (hash table size).
-    """
-
-    n_tilings: int = 10
-    state_ranges: tuple[tuple[float, float], ...] = DEFAULT_STATE_RANGES
-    state_tiles: tuple[int, ...] = (5, 5, 5, 5, 5, 5)
-    action_tiles: int = 6
-    table_size: int = 2**20
+    n_tilings: int = setting(10, "", "number of tilings (the paper: 10)", low=1, high=MAX_TILINGS)
+    state_ranges: tuple[tuple[float, float], ...] = setting(
+        DEFAULT_STATE_RANGES,
+        "rad, rad/s",
+        "(low, high) per state dimension, in the order of the state's layout (high > low)",
+    )
+    state_tiles: tuple[int, ...] = setting(
+        (5, 5, 5, 5, 5, 5), "", "tiles per state dimension over its range", low=1, high=MAX_TILES
+    )
+    action_tiles: int = setting(6, "", "tiles over the torque range", low=1, high=MAX_TILES)
+    table_size: int = setting(
+        2**20, "weights", "number of weights (hash table size)", low=1024, high=MAX_TABLE_SIZE
+    )
 
     def __post_init__(self) -> None:
-        if not 1 <= self.n_tilings <= 64:
-            raise FieldError("n_tilings", f"must be in 1..64, got {self.n_tilings}")
         if len(self.state_ranges) != len(STATE_NAMES):
             raise FieldError("state_ranges", f"needs {len(STATE_NAMES)} (low, high) pairs")
         if len(self.state_tiles) != len(STATE_NAMES):
             raise FieldError("state_tiles", f"needs {len(STATE_NAMES)} tile counts")
+        check_settings(self)
         for i, (name, (lo, hi)) in enumerate(zip(STATE_NAMES, self.state_ranges, strict=True)):
             if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
                 raise FieldError(f"state_ranges[{i}]", f"({name}) needs high > low, got {(lo, hi)}")
-        for i, n in enumerate(self.state_tiles):
-            if not 1 <= int(n) <= MAX_TILES:
-                raise FieldError(f"state_tiles[{i}]", f"must be in [1, {MAX_TILES}], got {n}")
-        if not 1 <= self.action_tiles <= MAX_TILES:
-            raise FieldError("action_tiles", f"must be in [1, {MAX_TILES}], got {self.action_tiles}")
-        if not 1024 <= self.table_size <= MAX_TABLE_SIZE:
-            raise FieldError("table_size", f"must be in [1024, 2^28], got {self.table_size}")
 
     @property
     def cells_per_tiling(self) -> int:

@@ -67,6 +67,10 @@ class Outcome(enum.Enum):
 
 OUTCOME_ORDER = (Outcome.FELL, Outcome.BLEW_UP, Outcome.FOOTSTEPS, Outcome.TIMED_OUT, Outcome.FLOOR_ENDED)
 """When several ends apply to one control step, the first of these wins."""
+END_CODES = {outcome: code for code, outcome in enumerate(OUTCOME_ORDER, start=1)}
+"""Each end's number where a number stands for it (the C controller's ``MW_END_*``, its link's
+replies): its place in :data:`OUTCOME_ORDER`, from 1 (0: the episode goes on), so that of two
+ends the smaller number wins."""
 
 MAX_PENETRATION_M = 0.03
 """A foot deeper than this in the floor at the end of a control step is a numerical blow-up (m)."""
@@ -184,6 +188,7 @@ class EndRules:
 
 
 __all__ = [
+    "END_CODES",
     "FLOOR_END_MARGIN_M",
     "MAX_PENETRATION_M",
     "MAX_ROOT_HEIGHT_M",

@@ -33,11 +33,12 @@ the current control step a float64 array with the ``OUT_*`` layout.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
+from metawalker.configtools import check_settings, setting
 from metawalker.robot.params import META, RobotParams
 
 DEFAULT_CONTROL_HZ = 25.0
@@ -99,48 +100,105 @@ STATE_NAMES = tuple(name for name, _, _ in STATE_LAYOUT)
 STATE_SIZE = len(STATE_LAYOUT)
 
 
+MAX_TOUCH_THRESHOLD_N = 100.0
+"""The largest foot-switch threshold (N): short of the robot's weight (11 kg, 108 N)."""
+MAX_KNEE_STRAIGHT_RAD = 0.1
+"""The largest "straight" knee (rad, 5.7 degrees): the smallest flexion that arms a re-latch,
+so a knee is never straight and flexed at once."""
+MAX_KNEE_FLEXED_RAD = 2.5
+"""The largest flexion that arms a re-latch (rad): the knee's stop (``knee_max_flexion_rad``)."""
+MAX_KNEE_RELEASE_DELAY_S = 0.5
+"""The longest knee-release delay (s): about a whole step; later, the swing leg never unlatches in time."""
+MAX_MIN_STEP_LENGTH_M = 0.5
+"""The longest minimum step for a heel strike (m): past Meta's walking steps (its PD's are 0.38 m),
+short of what its 0.6 m legs reach within the 1.2 rad hip-angle rule (0.68 m)."""
+MAX_STEP_INTERVAL_S = 1.0
+"""The longest debouncing interval of heel strikes (s): about two steps."""
+MAX_BLOWUP_SPEED = 1e6
+"""The largest blow-up speed (m/s or rad/s)."""
+
+
 @dataclass(frozen=True)
 class GaitLogic:
     """The robot's own low-level logic, run at the hardware (physics) rate.
 
-    :param touch_threshold_n: normal force above which a foot switch (or a fall
-        detector) reads "contact" (N). *[choice]* (On the robot: the switch's own.)
-    :param knee_straight_rad: knee angle below which a knee counts as straight (rad).
-    :param knee_flexed_rad: flexion after which a released knee re-latches on
-        reaching straight again (rad). *[choice]*
-    :param min_step_length_m: a heel strike needs the landing foot at least this far
-        ahead of the stance foot (m). *[choice]*, see ``docs/model.md``.
-    :param max_hip_angle_rad: a heel strike with a larger angle between the thighs
-        is not counted as a footstep (the paper's 1.2 rad rule).
-    :param knee_release_delay_s: delay between heel strike and releasing the new
-        swing leg's knee latch (s). *[choice]*
-    :param min_step_interval_s: heel strikes closer together than this are ignored
-        (switch debouncing, s). *[choice]*
-    :param max_speed: any generalized velocity above this (m/s or rad/s) is a
-        numerical blow-up (the simulator's check; the robot has none). *[choice]*
-        1000: the light feet (0.1 kg, 1e-4 kg m^2 on a 10 N m/rad ankle spring) whip
-        at 50-110 rad/s at toe-off and impacts, converged in the physics step, so
-        the former 100 cut real walks short; a numerical runaway grows past 1000
-        within a few steps.
+    Every field is a run setting (a ``[run]`` key, a ``metawalker learn`` option, a
+    ``MetaEnv`` keyword) declared here once, with its unit and range; *[choice]* marks
+    values the paper does not give (``docs/model.md``). ``max_speed`` 1000: the light feet
+    (0.1 kg, 1e-4 kg m^2 on a 10 N m/rad ankle spring) whip at 50-110 rad/s at toe-off and
+    impacts, converged in the physics step, so the former 100 cut real walks short; a
+    numerical runaway grows past 1000 within a few steps.
     """
 
-    touch_threshold_n: float = 0.5
-    knee_straight_rad: float = 0.02
-    knee_flexed_rad: float = 0.1
-    min_step_length_m: float = 0.1
-    max_hip_angle_rad: float = 1.2
-    knee_release_delay_s: float = 0.0
-    min_step_interval_s: float = 0.1
-    max_speed: float = 1000.0
+    touch_threshold_n: float = setting(
+        0.5,
+        "N",
+        "robot logic: normal force above which a foot switch or a fall detector reads contact [choice]",
+        low=0.0,
+        low_open=True,
+        high=MAX_TOUCH_THRESHOLD_N,
+    )
+    knee_straight_rad: float = setting(
+        0.02,
+        "rad",
+        "robot logic: a knee flexed less than this counts as straight (the latch closes) [choice]",
+        low=0.0,
+        low_open=True,
+        high=MAX_KNEE_STRAIGHT_RAD,
+        high_open=True,
+    )
+    knee_flexed_rad: float = setting(
+        0.1,
+        "rad",
+        "robot logic: flexion after which a released knee re-latches on reaching straight again [choice]",
+        low=MAX_KNEE_STRAIGHT_RAD,
+        high=MAX_KNEE_FLEXED_RAD,
+    )
+    min_step_length_m: float = setting(
+        0.1,
+        "m",
+        "robot logic (footstep rule): a heel strike needs the landing foot this far ahead of the stance foot",
+        low=0.0,
+        high=MAX_MIN_STEP_LENGTH_M,
+    )
+    max_hip_angle_rad: float = setting(
+        1.2,
+        "rad",
+        "robot logic: a heel strike with a wider angle between the thighs is no footstep (the paper's rule)",
+        low=0.0,
+        low_open=True,
+        high=math.pi,
+    )
+    knee_release_delay_s: float = setting(
+        0.0,
+        "s",
+        "robot logic: delay from heel strike to releasing the new swing leg's knee latch [choice]",
+        low=0.0,
+        high=MAX_KNEE_RELEASE_DELAY_S,
+    )
+    min_step_interval_s: float = setting(
+        0.1,
+        "s",
+        "robot logic: heel strikes closer together than this are ignored (switch debouncing) [choice]",
+        low=0.0,
+        high=MAX_STEP_INTERVAL_S,
+    )
+    max_speed: float = setting(
+        1000.0,
+        "m/s or rad/s",
+        "the simulator's blow-up check (the robot has none): any generalized velocity above this "
+        "ends the episode as blown up [choice]",
+        low=0.0,
+        low_open=True,
+        high=MAX_BLOWUP_SPEED,
+    )
+
+    def __post_init__(self) -> None:
+        check_settings(self)
 
     def validate(self) -> None:
-        """Raise ``ValueError`` naming the first impossible value."""
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not math.isfinite(value) or value < 0:
-                raise ValueError(f"gait.{f.name} must be a finite value >= 0, got {value}")
-        if self.max_speed <= 0 or self.max_hip_angle_rad <= 0:
-            raise ValueError("gait.max_speed and gait.max_hip_angle_rad must be > 0")
+        """Raise ``ValueError`` naming the first value outside its declared range."""
+        check_settings(self)
 
 
 class Readings(NamedTuple):

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from metawalker.io.policyfile import Policy
+from metawalker.robot.ends import END_CODES
 from metawalker.robot.logic import Command, Readings
 from metawalker.robot.params import META
 from metawalker.runtime.link import RobotLink, WalkReport, floor_ended
@@ -50,13 +51,7 @@ compute (ns, the process's CPU time)."""
 
 OP_START_L, OP_START_R, OP_TICK, OP_FAULT, OP_SAVE, OP_QUIT, OP_TICK_FLOOR_ENDED = range(7)
 
-OUTCOMES = {
-    1: Outcome.FELL,
-    2: Outcome.BLEW_UP,
-    3: Outcome.FOOTSTEPS,
-    4: Outcome.TIMED_OUT,
-    5: Outcome.FLOOR_ENDED,
-}
+OUTCOMES = {code: outcome for outcome, code in END_CODES.items()}
 """The C controller's ``MW_END_*`` codes."""
 
 

@@ -18,6 +18,7 @@ The on-board runtime asks the same rulebook.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -99,21 +100,22 @@ class EpisodeSummary:
         """Mean measured footstep length at heel strike (m), ``None`` without footsteps."""
         return sum(self.step_lengths_m) / len(self.step_lengths_m) if self.step_lengths_m else None
 
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict (the outcome by name, step lengths summarised)."""
-        return {
-            "footsteps": self.footsteps,
-            "distance_m": self.distance_m,
-            "time_s": self.time_s,
-            "hip_speed_mps": self.hip_speed_mps,
-            "motor_work_j": self.motor_work_j,
-            "positive_work_j": self.positive_work_j,
-            "cost_of_transport": self.cost_of_transport,
-            "positive_work_cost_of_transport": self.positive_work_cost_of_transport,
-            "ended_by": self.ended_by,
-            "return": self.ret,
-            "step_length_m": self.mean_step_length_m,
-        }
+    def to_dict(self, keys: tuple[str, ...] | None = None) -> dict[str, Any]:
+        """A JSON-ready dict: every measure under its field's name, but the outcome as ``ended_by``
+        (its name), the rewards' sum as ``return`` and the step lengths as their mean
+        ``step_length_m``; only ``keys`` (in that order) when given: every writer of episode
+        measures (``simulate``, the floors, the long walks) takes them from here."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            if f.name == "outcome":
+                out["ended_by"] = self.ended_by
+            elif f.name == "ret":
+                out["return"] = self.ret
+            elif f.name == "step_lengths_m":
+                out["step_length_m"] = self.mean_step_length_m
+            else:
+                out[f.name] = getattr(self, f.name)
+        return out if keys is None else {k: out[k] for k in keys}
 
 
 def _finite_or_none(x: float) -> float | None:

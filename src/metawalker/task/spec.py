@@ -15,11 +15,13 @@ new setting is added here, and a test checks that every place derives from it.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from metawalker.configtools import FieldError
+from metawalker.configtools import FieldError, check_settings, setting
+from metawalker.configtools import Range as Range  # the schema's, re-exported for its users here
+from metawalker.configtools import require_range as require_range
+from metawalker.configtools import setting_docs as setting_docs
 from metawalker.robot.ends import FLOOR_END_MARGIN_M as FLOOR_END_MARGIN_M  # the rulebook's
 from metawalker.robot.ends import Outcome as Outcome
 from metawalker.robot.logic import DEFAULT_CONTROL_HZ, GaitLogic, steps_per_control
@@ -38,113 +40,6 @@ from metawalker.task.rewards import (
 
 if TYPE_CHECKING:  # the Walker imports MuJoCo, which the on-board runtime's settings must not
     from metawalker.sim.walker import Actuation, Walker
-
-
-@dataclass(frozen=True)
-class Range:
-    """The values a setting takes: numbers between ``low`` and ``high`` (each bound included
-    unless ``low_open``/``high_open``; ``None``: no bound), or one of ``choices`` (strings).
-
-    :param low: the smallest value (or the open bound with ``low_open``); ``None``: none.
-    :param high: the largest value (or the open bound with ``high_open``); ``None``: none.
-    :param low_open: ``low`` itself is refused.
-    :param high_open: ``high`` itself is refused.
-    :param choices: the allowed strings, instead of bounds.
-    :param integer: whole numbers only (``int`` values, not ``bool``); otherwise any finite number.
-    """
-
-    low: float | None = None
-    high: float | None = None
-    low_open: bool = False
-    high_open: bool = False
-    choices: tuple[str, ...] | None = None
-    integer: bool = False
-
-    def text(self) -> str:
-        """The range as written in messages and docs: ``(0, 100]``, ``[1, 1e+09]``, ``walk, cot``."""
-        if self.choices is not None:
-            return ", ".join(self.choices)
-        low = "-inf" if self.low is None else _bound(self.low)
-        high = "inf" if self.high is None else _bound(self.high)
-        left = "(" if self.low_open or self.low is None else "["
-        right = ")" if self.high_open or self.high is None else "]"
-        return f"{left}{low}, {high}{right}"
-
-    def contains(self, value: Any) -> bool:
-        """Whether ``value`` is in the range (of the right kind: a string, an integer, a finite number)."""
-        if self.choices is not None:
-            return isinstance(value, str) and value in self.choices
-        if isinstance(value, bool) or not isinstance(value, int if self.integer else int | float):
-            return False
-        if not math.isfinite(value):
-            return False
-        if self.low is not None and (value <= self.low if self.low_open else value < self.low):
-            return False
-        return self.high is None or (value < self.high if self.high_open else value <= self.high)
-
-    def must(self, unit: str = "") -> str:
-        """What a value must be, for an error message: ``in (0, 100] N m``, ``an integer in [1, 16]``."""
-        if self.choices is not None:
-            return f"one of {self.text()}"
-        return f"{'an integer ' if self.integer else ''}in {self.text()}{' ' + unit if unit else ''}"
-
-    def check(self, field: str, value: Any, unit: str = "") -> None:
-        """Raise :class:`FieldError` naming ``field`` and the range unless ``value`` is in it."""
-        if not self.contains(value):
-            raise FieldError(field, f"must be {self.must(unit)}, got {value!r}")
-
-
-def _bound(x: float) -> str:
-    """A range's bound as written: ``2^63 - 1`` for the largest seed, else ``%g`` (``1e+09``, ``0.5``)."""
-    if isinstance(x, int) and x > 2**32 and (x + 1).bit_count() == 1:
-        return f"2^{(x + 1).bit_length() - 1} - 1"
-    return f"{x:g}"
-
-
-def setting(
-    default: Any,
-    unit: str,
-    doc: str,
-    *,
-    low: float | None = None,
-    high: float | None = None,
-    low_open: bool = False,
-    high_open: bool = False,
-    choices: tuple[str, ...] | None = None,
-) -> Any:
-    """A dataclass field with its unit, one-line doc and range (:class:`Range`) in the field's
-    metadata. Without ``low``, ``high`` or ``choices`` the setting declares no range (its checks,
-    if any, are its class's code); an ``int`` field's range takes whole numbers only."""
-    declared = (low, high, choices) != (None, None, None)
-    bounds = Range(low, high, low_open, high_open, choices) if declared else None
-    return dataclasses.field(default=default, metadata={"unit": unit, "doc": doc, "range": bounds})
-
-
-def setting_docs(cls: type) -> dict[str, dict[str, Any]]:
-    """``{name: {"default", "unit", "doc", "type", "range"}}`` of the settings of a dataclass
-    (``range``: its :class:`Range`, or ``None``)."""
-    out = {}
-    for f in dataclasses.fields(cls):
-        if "doc" in f.metadata:
-            bounds = f.metadata["range"]
-            if bounds is not None and f.type in ("int", int):
-                bounds = dataclasses.replace(bounds, integer=True)
-            out[f.name] = {
-                "default": f.default,
-                "unit": f.metadata["unit"],
-                "doc": f.metadata["doc"],
-                "type": f.type,
-                "range": bounds,
-            }
-    return out
-
-
-def check_settings(obj: Any) -> None:
-    """Raise :class:`FieldError` (naming the field and its range) for the first setting of the
-    dataclass ``obj`` outside its declared range."""
-    for name, d in setting_docs(type(obj)).items():
-        if d["range"] is not None:
-            d["range"].check(name, getattr(obj, name), d["unit"])
 
 
 def require_terrain(field: str, spec: str) -> None:
@@ -166,14 +61,17 @@ MAX_FOOTSTEPS = 10**9
 """The largest footstep limit (more than any floor or episode can give)."""
 MAX_TORQUE_NM = 100.0
 """The largest hip torque limit (N m): over ten times Meta's motor (8 N m); more throws the robot."""
-MAX_KNEE_RELEASE_DELAY_S = 0.5
-"""The longest knee-release delay (s): about a whole step; later, the swing leg never unlatches in time."""
-MAX_MIN_STEP_LENGTH_M = 0.5
-"""The longest minimum step for a heel strike (m): past Meta's walking steps (its PD's are 0.38 m),
-short of what its 0.6 m legs reach within the 1.2 rad hip-angle rule (0.68 m)."""
-GAIT_SETTINGS = ("knee_release_delay_s", "min_step_length_m")
-"""The robot-logic settings that are run settings (each a field of
-:class:`~metawalker.robot.logic.GaitLogic`); the rest of it keeps its defaults."""
+GAIT_SETTINGS = tuple(f.name for f in dataclasses.fields(GaitLogic))
+"""The robot-logic settings, each a run setting declared once as a field of
+:class:`~metawalker.robot.logic.GaitLogic` (its unit, doc and range)."""
+
+
+def gait_setting(name: str) -> Any:
+    """The run setting of the robot-logic field ``name``: GaitLogic's own default, unit, doc and range."""
+    (declared,) = (f for f in dataclasses.fields(GaitLogic) if f.name == name)
+    return dataclasses.field(default=declared.default, metadata=declared.metadata)
+
+
 MAX_LAG_MS = 100.0
 """The longest motor time constant (ms): ten times the paper's series-elastic actuator's."""
 SEA_LAG_MS = 8.0
@@ -183,14 +81,6 @@ MAX_MINUTES = 100_000.0
 """The longest learning session (simulated minutes, about 69 days): hours of wall time already."""
 MAX_REWARD = 1e6
 """The largest reward per footstep of the walk problem, in magnitude."""
-
-
-def require_range(
-    field: str, value: Any, low: float, high: float, unit: str = "", low_open: bool = False
-) -> None:
-    """Raise :class:`FieldError` unless ``value`` is a finite number in [low, high] (or (low, high]),
-    for a number that is not a declared setting (those check their :class:`Range`)."""
-    Range(low, high, low_open=low_open).check(field, value, unit)
 
 
 @dataclass(frozen=True)
@@ -238,20 +128,14 @@ class EpisodeSpec:
         low_open=True,
         high=MAX_TORQUE_NM,
     )
-    knee_release_delay_s: float = setting(
-        GaitLogic.knee_release_delay_s,
-        "s",
-        "robot logic: delay from heel strike to releasing the new swing leg's knee latch",
-        low=0.0,
-        high=MAX_KNEE_RELEASE_DELAY_S,
-    )
-    min_step_length_m: float = setting(
-        GaitLogic.min_step_length_m,
-        "m",
-        "robot logic (footstep rule): a heel strike needs the landing foot this far ahead of the stance foot",
-        low=0.0,
-        high=MAX_MIN_STEP_LENGTH_M,
-    )
+    knee_release_delay_s: float = gait_setting("knee_release_delay_s")
+    min_step_length_m: float = gait_setting("min_step_length_m")
+    touch_threshold_n: float = gait_setting("touch_threshold_n")
+    knee_straight_rad: float = gait_setting("knee_straight_rad")
+    knee_flexed_rad: float = gait_setting("knee_flexed_rad")
+    max_hip_angle_rad: float = gait_setting("max_hip_angle_rad")
+    min_step_interval_s: float = gait_setting("min_step_interval_s")
+    max_speed: float = gait_setting("max_speed")
     motor_lag_ms: float = setting(
         0.0,
         "ms",

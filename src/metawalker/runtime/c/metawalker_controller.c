@@ -635,7 +635,7 @@ static double mw_reward(const mw_controller *c, double hip_dx)
     return r;
 }
 
-/* Which of two ends wins (OUTCOME_ORDER: fall, blow-up, footsteps, timeout, floor end). */
+/* Which of two ends wins: the smaller code (the rulebook's END_CODES follow OUTCOME_ORDER). */
 static int mw_first_end(int a, int b)
 {
     if (a == MW_GOING) {
@@ -656,7 +656,7 @@ static void mw_end_control_step(mw_controller *c, const mw_readings *r, int end)
     c->reward = mw_reward(c, mw_hip_x(c, r) - c->x0);
     if (c->ks[MW_KS_FOOTSTEPS] >= MW_MAX_FOOTSTEPS) {
         outcome = mw_first_end(outcome, MW_END_FOOTSTEPS);
-    } else if ((double)c->control_steps * MW_CONTROL_DT_S >= MW_TIMEOUT_S) {
+    } else if (c->control_steps >= MW_TIMEOUT_STEPS) {
         outcome = mw_first_end(outcome, MW_END_TIMED_OUT);
     }
     if (!(outcome != MW_GOING && outcome == MW_END_BLEW_UP)) {

@@ -82,8 +82,7 @@ enum {
 /* The measures of the current control step: the layout of metawalker.robot.logic (OUT_*). */
 enum { MW_OUT_FOOTSTEPS = 0, MW_OUT_STEP_LENGTH, MW_OUT_TOUCHDOWNS, MW_OUT_WORK, MW_OUT_STRETCHED, MW_OUT_SIZE };
 
-/* What ended an episode (mw_controller.outcome); 0 while it goes on. */
-enum { MW_GOING = 0, MW_END_FELL, MW_END_BLEW_UP, MW_END_FOOTSTEPS, MW_END_TIMED_OUT, MW_END_FLOOR_ENDED };
+/* What ended an episode: MW_GOING and MW_END_*, the rulebook's codes, in metawalker_policy.h. */
 
 #if MW_LEARNING
 /* NumPy's PCG64 (XSL-RR 128/64): the 128-bit state and increment as 64-bit halves. */
