@@ -9,9 +9,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
+import results_folders
 from metawalker.control.gains import PDGains
 from metawalker.experiments.heights import HeightsSettings
 from metawalker.report.analysis import manifest_experiments
@@ -62,52 +62,10 @@ def test_value_vs_return_command_line(learned_policy_file: Path, tmp_path: Path)
     assert junk.returncode == 2 and "not a readable policy file" in junk.stderr
 
 
-def _swept(folder: Path, experiments: dict[str, str]) -> Path:
-    """``folder/out``, swept from experiment files ``{name: the rest of its [experiment] table}``."""
-    from metawalker.experiments.backends import LocalBackend
-    from metawalker.pipeline import run_experiments
-
-    files = []
-    for name, rest in experiments.items():
-        path = folder / f"{name}.toml"
-        path.write_text(f'[experiment]\nname = "{name}"\nproblems = ["walk"]\n{rest}')
-        files.append(path)
-    out = folder / "out"
-    outcome, _ = run_experiments(files, "default", out, LocalBackend(2), progress=False)
-    assert not outcome.failed
-    return out
-
-
 @pytest.fixture(scope="module")
 def two_robustness_experiments(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A results folder with two robustness experiments of one seed each, 2 evaluation floors."""
-    rest = 'kind = "robustness"\nseeds = 1\nminutes = {}\nheights_cm = [1.0]\neval_floors = 2\n'
-    return _swept(
-        tmp_path_factory.mktemp("robustness"), {"base": rest.format(0.2), "change": rest.format(0.3)}
-    )
-
-
-def test_compare_robustness_pairs_the_seeds(two_robustness_experiments: Path) -> None:
-    """Two robustness experiments of one seed each: the change is the difference of their success."""
-    out = two_robustness_experiments
-    results = json.loads((out / "report" / "results.json").read_text())
-    rate = {n: results["experiments"][n]["robustness"]["rows"][0]["learned"][0] for n in ("base", "change")}
-    run = subprocess.run(
-        [sys.executable, str(SCRIPTS / "compare_robustness.py"), str(out), "--baseline", "base"],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    base_line, change_line = run.stdout.splitlines()
-    assert base_line.startswith("base, 1 cm: 1 seeds") and "against" not in base_line
-    diff = rate["change"] - rate["base"]
-    assert change_line.endswith(f"against base on 1 seeds: {diff:+.3f} [{diff:+.3f}, {diff:+.3f}]")
-    bad = subprocess.run(
-        [sys.executable, str(SCRIPTS / "compare_robustness.py"), str(out), "--baseline", "other"],
-        capture_output=True,
-        text=True,
-    )
-    assert bad.returncode == 2 and "no robustness experiment 'other'" in bad.stderr
+    return results_folders.two_robustness_experiments(tmp_path_factory.mktemp("robustness"))
 
 
 def test_more_floors_repeats_the_evaluation_and_adds_floors(two_robustness_experiments: Path) -> None:
@@ -117,12 +75,7 @@ def test_more_floors_repeats_the_evaluation_and_adds_floors(two_robustness_exper
     rows = {r["experiment"]: r for r in map(json.loads, run.stdout.splitlines())}
     assert set(rows) == {"base", "change"} and rows["base"]["floors"] == 3
     assert "against_baseline" in rows["change"] and "against_baseline" not in rows["base"]
-    kept = sorted((out / "floors3-seed1000").glob("*.json"))
-    assert len(kept) == 3  # two learned walkers and the PD (one run shared by both experiments)
-    for path in kept:
-        more = json.loads(path.read_text())
-        first = json.loads((out / "runs" / path.stem / "evaluation.json").read_text())
-        assert len(more["runs"]) == 3 and more["runs"][:2] == first["runs"]
+    kept = results_folders.kept_on_three_floors(out)
     pd = json.loads(next(p for p in kept if p.name.startswith("pd-")).read_text())
     assert rows["base"]["pd"][0] == pytest.approx(pd["success_rate"])
     assert all(json.loads(p.read_text())["policy_sha256"] for p in kept if not p.name.startswith("pd-"))
@@ -141,70 +94,6 @@ def test_more_floors_repeats_the_evaluation_and_adds_floors(two_robustness_exper
     assert bad.returncode == 2 and "no robustness experiment 'other'" in bad.stderr
     none = subprocess.run([*cmd, "--heights", "0.5"], capture_output=True, text=True)
     assert none.returncode == 2 and "no finished robustness runs to test" in none.stderr
-
-
-def test_learning_speed_medians_count_a_seed_that_never_walked_as_its_run(tmp_path: Path) -> None:
-    rest = 'kind = "learning"\nseeds = [31, 0]\nminutes = 1.5\n[run]\nwalk_footstep_reward = {}\n'
-    out = _swept(tmp_path, {"base": rest.format(10.0), "more": rest.format(50.0)})
-    cmd = [sys.executable, str(SCRIPTS / "learning_speed.py"), str(out)]
-    run = subprocess.run([*cmd, "--baseline", "base", "--json"], capture_output=True, text=True, check=True)
-    rows = {r["experiment"]: r for r in map(json.loads, run.stdout.splitlines())}
-    run_ids = {
-        e["name"]: e["run_ids"] for e in json.loads((out / "manifest.json").read_text())["experiments"]
-    }
-    for name, row in rows.items():
-        summaries = [json.loads((out / "runs" / rid / "summary.json").read_text()) for rid in run_ids[name]]
-        minutes = [s["first_walk_minutes"] or s["learning_time_min"] for s in summaries]
-        assert row["seeds"] == 2 and row["walked"] == sum(
-            s["first_walk_minutes"] is not None for s in summaries
-        )
-        assert row["median"][0] == pytest.approx(float(np.median(minutes)))
-    assert "against_baseline" not in rows["base"] and rows["more"]["paired_seeds"] == 2
-    assert rows["more"]["walked_first"] + rows["more"]["walked_later"] <= 2
-    text = subprocess.run([*cmd, "--baseline", "base"], capture_output=True, text=True, check=True).stdout
-    assert text.startswith("base, walk: walked ") and "against base (2 seeds)" in text
-    bad = subprocess.run([*cmd, "--baseline", "other"], capture_output=True, text=True)
-    assert bad.returncode == 2 and "no learning experiment 'other'" in bad.stderr
-    none = subprocess.run([*cmd[:2], str(tmp_path)], capture_output=True, text=True)
-    assert none.returncode == 2 and "no such file" in none.stderr
-
-
-def _run(seed: int, speeds: list[tuple[float, float]]):
-    """A learning run whose 16-footstep test runs have these (minute, hip speed) values, 16 s each."""
-    from types import SimpleNamespace
-
-    rows = [
-        {
-            "learning_time_min": t,
-            "footsteps": 16,
-            "hip_speed_mps": v,
-            "cost_of_transport": 0.1,
-            "test_time_s": 16.0,
-            "return": 100.0 * v,
-        }
-        for t, v in speeds
-    ]
-    return SimpleNamespace(seed=seed, curve=rows, kind="learn", problem="speed", max_footsteps=16)
-
-
-def test_gait_over_time_sets_a_change_against_the_baseline_paired_over_seeds(capsys) -> None:
-    gait = _script("gait_over_time")
-    windows = [(0.0, 10.0), (20.0, 30.0)]
-    base = [_run(0, [(5, 0.50), (25, 0.45)]), _run(1, [(5, 0.60), (25, 0.54)]), _run(2, [(5, 0.5)])]
-    change = [
-        _run(0, [(5, 0.50), (25, 0.50)]),
-        _run(1, [(5, 0.60), (25, 0.57)]),
-        _run(3, [(5, 0.5), (25, 0.5)]),
-    ]
-    got = gait.changes(base, windows)
-    assert set(got) == {0, 1}  # seed 2 does not walk in the second window
-    assert got[0]["speed"] == pytest.approx(-0.10) and got[1]["speed"] == pytest.approx(-0.10)
-    assert got[0]["step_m"] == pytest.approx(-0.10) and got[0]["cot"] == pytest.approx(0.0)
-    gait._against_baseline(gait.changes(change, windows), got)
-    text = capsys.readouterr().out
-    # seeds 0 and 1 only: +10 and +5 percentage points less drift, the interval spanning both
-    assert "paired over 2 seeds" in text
-    assert "speed [m/s]: +7.5 [+5.0, +10.0] (n = 2)" in text
 
 
 def test_beyond_heights_walks_every_controller_on_the_same_floors(

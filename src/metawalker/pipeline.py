@@ -22,7 +22,12 @@ from typing import Any
 from metawalker.experiments.backends import Backend, die_with_parent
 from metawalker.experiments.compare import compare_manifest, compare_tasks
 from metawalker.experiments.config import REPORT_SECTIONS
-from metawalker.experiments.floors import kept_outcomes, retest_and_keep, verdict_floors_of
+from metawalker.experiments.floors import (
+    check_verdict_floors,
+    kept_outcomes,
+    retest_and_keep,
+    verdict_floors_of,
+)
 from metawalker.experiments.heights import HeightsSettings, HeightWalk, height_walks, kept_walk, walk
 from metawalker.experiments.plan import PAPER_EXPERIMENTS, packaged_configs, plan, write_manifest
 from metawalker.experiments.sweep import SweepOutcome, run_sweep
@@ -35,6 +40,7 @@ from metawalker.experiments.transfer import (
 from metawalker.io.files import read_json
 from metawalker.io.store import ResultsStore, claim_folder, folder_lock
 from metawalker.report import analysis, beyond
+from metawalker.report.against import AgainstSettings
 from metawalker.report.build import build_report, check_runs
 from metawalker.report.compare import write_compare_report
 
@@ -176,29 +182,34 @@ def evaluate_candidates(out: Path, *, workers: int = 1, progress: bool = False) 
     return _run_jobs(jobs, "download candidates", "walker", workers, progress)
 
 
-def pending_retests(out: Path) -> list[tuple[str, int]]:
-    """The finished robustness runs of a results folder, with their experiment's ``verdict_floors``,
-    whose outcomes on those floors are missing or stale (:mod:`metawalker.experiments.floors`)."""
+def pending_retests(out: Path, floors: int = 0) -> list[tuple[str, int]]:
+    """The finished robustness runs of a results folder, with their experiment's ``verdict_floors``
+    (``floors`` instead, when given), whose outcomes on those floors are missing or stale
+    (:mod:`metawalker.experiments.floors`)."""
     manifest = read_json(out / "manifest.json")
     if not isinstance(manifest, dict) or not isinstance(manifest.get("experiments"), list):
         return []  # build_report says what is wrong with it
+    check_verdict_floors(manifest["experiments"], floors)
     corrupt = check_runs(ResultsStore(out))
     jobs: dict[tuple[str, int], None] = {}
     for exp in manifest["experiments"]:
-        floors = verdict_floors_of(exp)
-        if floors <= 0:
+        n = verdict_floors_of(exp, floors)
+        if n <= 0:
             continue
         for run in analysis.load_runs(out, [r for r in exp["run_ids"] if r not in corrupt]):
-            if run.evaluation is not None and kept_outcomes(out, run.run_id, floors) is None:
-                jobs[run.run_id, floors] = None
+            if run.evaluation is not None and kept_outcomes(out, run.run_id, n) is None:
+                jobs[run.run_id, n] = None
     return list(jobs)
 
 
-def retest_on_verdict_floors(out: Path, *, workers: int = 1, progress: bool = False) -> list[str]:
-    """Test the robustness runs' controllers on their experiment's ``verdict_floors`` (kept in
-    ``OUT/floors<N>-seed<S>/``), ``workers`` at a time; the runs that could not be tested (a
-    warning on stderr names each): the report judges their height on the ``eval_floors``."""
-    jobs = [(run_id, _retest, (out, run_id, floors)) for run_id, floors in pending_retests(out)]
+def retest_on_verdict_floors(
+    out: Path, *, floors: int = 0, workers: int = 1, progress: bool = False
+) -> list[str]:
+    """Test the robustness runs' controllers on their experiment's ``verdict_floors`` (``floors``
+    instead, when given; kept in ``OUT/floors<N>-seed<S>/``), ``workers`` at a time; the runs that
+    could not be tested (a warning on stderr names each): the report judges their height on the
+    ``eval_floors``."""
+    jobs = [(run_id, _retest, (out, run_id, n)) for run_id, n in pending_retests(out, floors)]
     return _run_jobs(jobs, "verdict floors", "controller", workers, progress)
 
 
@@ -256,18 +267,21 @@ def write_report(
     progress: bool = False,
     notify: Callable[[str], None] | None = None,
     heights: HeightsSettings | None = None,
+    verdict_floors: int = 0,
+    against: AgainstSettings | None = None,
 ) -> Path:
-    """Evaluate the pending download candidates, test the robustness runs on their verdict floors,
-    walk what the heights study ``heights`` misses (if given), then (re)write the report of ``out``;
-    ``notify`` is told of corrupt runs (one line each)."""
+    """Evaluate the pending download candidates, test the robustness runs on their verdict floors
+    (every robustness experiment's on ``verdict_floors``, when given), walk what the heights study
+    ``heights`` misses (if given), then (re)write the report of ``out``, with the experiments
+    against a baseline (``against``); ``notify`` is told of corrupt runs (one line each)."""
     out = Path(out)
     if (out / "manifest.json").is_file():
         check_runs(ResultsStore(out), notify)  # first, so that the corrupt runs are told of once
         evaluate_candidates(out, workers=workers, progress=progress)
-        retest_on_verdict_floors(out, workers=workers, progress=progress)
+        retest_on_verdict_floors(out, floors=verdict_floors, workers=workers, progress=progress)
         if heights is not None:
             walk_heights(out, heights, workers=workers, progress=progress)
-    return build_report(out, notify)
+    return build_report(out, notify, verdict_floors=verdict_floors, against=against)
 
 
 def paper_paths(config_dir: Path | None = None) -> list[Path]:

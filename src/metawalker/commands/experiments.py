@@ -173,6 +173,28 @@ def _pd_option(text: str) -> Any:
         raise argparse.ArgumentTypeError(f"--pd {exc}") from None
 
 
+def _window(text: str) -> tuple[float, float]:
+    """A window of learning minutes ``FROM-TO``."""
+    try:
+        lo, hi = (float(x) for x in text.split("-"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: a window is FROM-TO in minutes, e.g. 20-30") from None
+    if not 0 <= lo < hi:
+        raise argparse.ArgumentTypeError(f"{text!r}: needs 0 <= FROM < TO")
+    return lo, hi
+
+
+def _against_settings(args: argparse.Namespace) -> Any:
+    """The "Against the baseline" section ``metawalker report`` is asked for, or ``None``."""
+    from metawalker.report.against import AgainstSettings
+
+    if args.baseline is None:
+        if args.windows is not None:
+            raise UsageError("metawalker report: --windows needs --baseline (the experiment to pair with)")
+        return None
+    return AgainstSettings(args.baseline, tuple(args.windows) if args.windows else None)
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     from metawalker.io.store import FolderBusyError, NotOurFolderError
     from metawalker.pipeline import write_report
@@ -182,8 +204,17 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     workers = args.workers or os.cpu_count() or 1
     heights = _heights_settings(args)
+    against = _against_settings(args)
     try:
-        path = write_report(args.results, workers=workers, progress=True, notify=notify, heights=heights)
+        path = write_report(
+            args.results,
+            workers=workers,
+            progress=True,
+            notify=notify,
+            heights=heights,
+            verdict_floors=args.verdict_floors or 0,
+            against=against,
+        )
     except (FileNotFoundError, NotOurFolderError, FolderBusyError, ValueError) as exc:
         raise UsageError(f"metawalker report: {exc}") from None
     print(f"report: {path}")
@@ -332,6 +363,29 @@ def register_report(sub: Any) -> None:
         type=positive_int("--workers"),
         default=None,
         help="processes for those tests (default: all CPUs)",
+    )
+    pair = rpt.add_argument_group(
+        "against a baseline",
+        "set every other experiment of the folder against one, paired over their seeds (the report's "
+        "'Against the baseline' section): minutes to the first walk, the change over learning time, "
+        "success on tile floors",
+    )
+    pair.add_argument("--baseline", metavar="NAME", help="the experiment the others are paired with")
+    pair.add_argument(
+        "--windows",
+        nargs=2,
+        type=_window,
+        metavar="FROM-TO",
+        help="two windows of simulated learning minutes, e.g. 20-30 50-60: the walking test runs' change "
+        "between them (learning experiments; needs --baseline)",
+    )
+    pair.add_argument(
+        "--verdict-floors",
+        type=positive_int("--verdict-floors"),
+        metavar="N",
+        help="test every robustness experiment's walkers and PD on the first N floors of its evaluation "
+        "seed (more than its eval_floors, which come first) and judge on them, as an experiment's "
+        "verdict_floors does",
     )
     study = rpt.add_argument_group(
         "heights study",

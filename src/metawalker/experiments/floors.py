@@ -11,7 +11,8 @@ repeat ``evaluation.json`` outcome for outcome (else the folder was made by
 another model or version, and the test is refused). The outcomes are kept in
 ``OUT/floors<N>-seed<S>/<run_id>.json`` with the policy file's SHA-256, so
 each controller is tested once; the report judges on them.
-``scripts/more_floors.py`` does the same for any results folder.
+``metawalker report DIR --verdict-floors N`` does the same for every robustness experiment of a
+folder (``scripts/more_floors.py`` too, with PDs of other gains, as a study).
 """
 
 from __future__ import annotations
@@ -31,12 +32,29 @@ class FloorsMismatchError(RuntimeError):
     """A controller's first floors do not repeat the outcomes its run recorded."""
 
 
-def verdict_floors_of(experiment: dict[str, Any]) -> int:
+def verdict_floors_of(experiment: dict[str, Any], floors: int = 0) -> int:
     """A manifest entry's ``verdict_floors`` (0 when it is not a robustness experiment or an older
-    manifest has no such key)."""
+    manifest has no such key); ``floors`` instead, when given, for every robustness experiment
+    (``metawalker report --verdict-floors``; :func:`check_verdict_floors` first)."""
     if experiment.get("kind") != "robustness":
         return 0
-    return int((experiment.get("experiment") or {}).get("verdict_floors", 0) or 0)
+    return floors or int((experiment.get("experiment") or {}).get("verdict_floors", 0) or 0)
+
+
+def check_verdict_floors(experiments: list[dict[str, Any]], floors: int) -> None:
+    """Raise ``ValueError`` unless ``floors`` is more than every robustness experiment's
+    ``eval_floors`` (the runs' own floors come first among the verdict floors)."""
+    for e in experiments:
+        own = (
+            int((e.get("experiment") or {}).get("eval_floors", 0) or 0)
+            if e.get("kind") == "robustness"
+            else 0
+        )
+        if floors and floors <= own:
+            raise ValueError(
+                f"--verdict-floors {floors}: must be more than the {own} evaluation floors of {e['name']!r} "
+                "(its own floors come first)"
+            )
 
 
 def floors_path(out: Path, run_id: str, floors: int, eval_seed: int) -> Path:
@@ -148,6 +166,7 @@ def retest_and_keep(out: Path, run_id: str, floors: int) -> dict[str, Any]:
 
 __all__ = [
     "FloorsMismatchError",
+    "check_verdict_floors",
     "floor_outcomes",
     "floors_path",
     "kept_outcomes",

@@ -30,6 +30,7 @@ from metawalker.experiments.transfer import cached_candidate, candidate_settings
 from metawalker.io.files import read_json, write_json_atomic, write_text_atomic
 from metawalker.io.store import FolderBusyError, ResultsStore, check_ours, folder_lock
 from metawalker.report import analysis, beyond, paper, plots
+from metawalker.report.against import AgainstSettings, against_baseline
 from metawalker.report.stats import Interval, wilson_interval
 from metawalker.task.spec import Outcome
 
@@ -92,6 +93,7 @@ class _Report:
         self.parts: list[str] = []
         self.results: dict[str, Any] = {}
         self.experiment = ""
+        self.verdict_floors = 0
         self._figures: set[str] = set()
 
     def figure_path(self, stem: str) -> Path:
@@ -382,7 +384,7 @@ def _download_candidates(rep: _Report, runs: list[analysis.Run], exp: dict[str, 
 
 
 def _robustness(rep: _Report, runs: list[analysis.Run], exp: dict[str, Any]) -> None:
-    floors = verdict_floors_of(exp)
+    floors = verdict_floors_of(exp, rep.verdict_floors)
     retests = {}
     if floors:
         for r in runs:
@@ -801,6 +803,136 @@ def _beyond(rep: _Report, manifest: dict[str, Any], corrupt: dict[str, list[str]
         rep.put("beyond_heights", kept)
 
 
+def _against(rep: _Report, tables: dict[str, list[dict[str, Any]]], settings: AgainstSettings) -> None:
+    """The "Against the baseline" section (:mod:`metawalker.report.against`)."""
+    base = settings.baseline
+    rep.add(f"\n## Against the baseline: {base}\n")
+    rep.results["against_baseline"] = {"baseline": base, **tables}
+    rep.add(
+        f"Each experiment set against `{base}`, paired over the seeds both have: a difference whose 95 % "
+        "interval excludes 0 is one the seeds agree on, even where the two experiments' own intervals "
+        "overlap."
+    )
+
+    def paired(row: dict[str, Any], fmt: str) -> str:
+        if row["experiment"] == base:
+            return "(the baseline)"
+        if "not_paired" in row:
+            return f"not paired: {row['not_paired']}"
+        if row.get("against_baseline") is None:
+            return "no seeds in common"
+        return f"{_est_ci(row['against_baseline'], fmt)} ({_seeds(row['paired_seeds'])})"
+
+    if "learning_speed" in tables:
+        rep.add("\n### Minutes to the first walk\n")
+        rep.add(
+            _table(
+                [
+                    "experiment",
+                    "problem",
+                    "walked",
+                    "median minutes [95 %]",
+                    f"minus {base}'s",
+                    "first / later",
+                ],
+                [
+                    [
+                        r["experiment"],
+                        r["problem"],
+                        f"{r['walked']}/{r['seeds']}",
+                        _est_ci(r["median"], ".1f") if r["median"] else "-",
+                        paired(r, "+.1f"),
+                        f"{r['walked_first']} / {r['walked_later']}" if "walked_first" in r else "-",
+                    ]
+                    for r in tables["learning_speed"]
+                ],
+            )
+        )
+        rep.add(
+            "The median over all seeds, a seed that never walked counting as its run's length (a lower "
+            "bound of its time); first / later: the paired seeds in which the experiment walked first "
+            "(or walked where the baseline never did) and later."
+        )
+    if "windows" in tables:
+        (a_lo, a_hi), (b_lo, b_hi) = settings.windows
+        rep.add(f"\n### Over learning time: minutes {a_lo:g}-{a_hi:g} and {b_lo:g}-{b_hi:g}\n")
+        rep.add(
+            _table(
+                [
+                    "experiment",
+                    "problem",
+                    "measure",
+                    "walk in both",
+                    "first",
+                    "second",
+                    "change [95 %]",
+                    f"change minus {base}'s, points",
+                ],
+                [
+                    [
+                        r["experiment"],
+                        r["problem"],
+                        r["measure"],
+                        f"{r['seeds']}/{r['runs']}",
+                        _f(r["first"], ".4g"),
+                        _f(r["second"], ".4g"),
+                        _pct_triple(r["change"]),
+                        "(the baseline)"
+                        if r["experiment"] == base
+                        else (
+                            f"{_pct_triple(r['against_baseline'])} ({_seeds(r['paired_seeds'])})"
+                            if r.get("against_baseline")
+                            else "no seeds in common"
+                        ),
+                    ]
+                    for r in tables["windows"]
+                ],
+            )
+        )
+        rep.add(
+            "The walking test runs' means in each window, over the seeds that walk in both; the change is "
+            "relative (per cent), and set against the baseline's change in percentage points."
+        )
+    if "robustness" in tables:
+        rep.add("\n### Success on tile floors\n")
+        rep.add(
+            _table(
+                [
+                    "experiment",
+                    "max tile height [cm]",
+                    "seeds x floors",
+                    "mean success [95 %]",
+                    f"minus {base}'s",
+                ],
+                [
+                    [
+                        r["experiment"],
+                        _f(r["height_cm"], "g"),
+                        f"{r['seeds']} x {r['floors']}",
+                        _est_ci(r["learned"]) if r["learned"] else "-",
+                        paired(r, "+.3f"),
+                    ]
+                    for r in tables["robustness"]
+                ],
+            )
+        )
+        rep.add(
+            "On the experiment's verdict floors where the folder keeps them (`metawalker report DIR "
+            "--verdict-floors N` tests every walker on N), else on the runs' own evaluation floors; the "
+            "intervals resample the seeds (on verdict floors the seeds and the floors)."
+        )
+
+
+def _seeds(n: int) -> str:
+    return f"{n} seed" if n == 1 else f"{n} seeds"
+
+
+def _pct_triple(t: list[float] | None) -> str:
+    if t is None:
+        return "-"
+    return f"{100 * t[0]:+.1f} [{100 * t[1]:+.1f}, {100 * t[2]:+.1f}]"
+
+
 def versions() -> dict[str, str]:
     """Software versions and machine behind the report."""
     from metawalker.sim.machine import machine_info
@@ -842,10 +974,19 @@ def check_runs(store: ResultsStore, notify: Callable[[str], None] | None = None)
     return corrupt
 
 
-def build_report(out: str | Path, notify: Callable[[str], None] | None = None) -> Path:
+def build_report(
+    out: str | Path,
+    notify: Callable[[str], None] | None = None,
+    *,
+    verdict_floors: int = 0,
+    against: AgainstSettings | None = None,
+) -> Path:
     """Write ``report/report.md`` (and figures, ``best/``) for the results folder ``out``.
 
     :param notify: told, one line each, of the corrupt runs found (and quarantined).
+    :param verdict_floors: judge every robustness experiment on this many floors where the folder
+        keeps its walkers' outcomes there (0: each experiment's own ``verdict_floors``).
+    :param against: the experiments against a baseline (:mod:`metawalker.report.against`).
     """
     out = Path(out)
     if not out.is_dir():
@@ -867,7 +1008,17 @@ def build_report(out: str | Path, notify: Callable[[str], None] | None = None) -
         )
     store = ResultsStore(out)
     corrupt = check_runs(store, notify)
+    tables = None
+    if against is not None:
+        tables = against_baseline(
+            out,
+            manifest,
+            against,
+            corrupt,
+            {e["name"]: verdict_floors_of(e, verdict_floors) for e in manifest["experiments"]},
+        )
     rep = _Report(out)
+    rep.verdict_floors = verdict_floors
     rep.add(f"# metawalker reproduction report ({manifest.get('mode', '?')})\n")
     rep.add(
         "Schuitema, Hobbelen, Jonker, Wisse, Karssen (2005), *Using a controller based on reinforcement "
@@ -934,6 +1085,8 @@ def build_report(out: str | Path, notify: Callable[[str], None] | None = None) -
             "success lies above 0.5, or above the PD's interval); *fails*: it lies outside (below); "
             f"*undecided*: fewer than {analysis.MIN_VERDICT_N} runs, or (robustness) the intervals overlap."
         )
+    if tables is not None:
+        _against(rep, tables, against)
     _beyond(rep, manifest, corrupt)
     if corrupt:
         rep.add("\n## Corrupt runs\n")
