@@ -18,7 +18,7 @@ def test_walk_is_learned_within_30_simulated_minutes(seed: int) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("problem", "minutes"),
-    # CoT learns more slowly than the others (docs/results.md): 18 of 50 seeds had
+    # CoT learns more slowly than the others (docs/results.md): 5 of 50 seeds had
     # not walked after 60 minutes; seed 0 walks after about 67.
     [("cot", 120.0), ("speed", 60.0), ("speed_cot", 60.0)],
 )

@@ -91,6 +91,7 @@ def learn_deeprl(config: RunConfig, algo: str, out_dir: Path) -> dict[str, Any]:
     """Train ``algo`` (``ppo`` or ``sac``) for ``config.minutes`` simulated minutes; write the run's files."""
     sb3 = _require_sb3()
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
 
     if algo not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {algo!r}: use one of {', '.join(ALGORITHMS)}")
@@ -99,6 +100,7 @@ def learn_deeprl(config: RunConfig, algo: str, out_dir: Path) -> dict[str, Any]:
     total_steps = round(config.minutes * 60.0 * config.control_hz)
     cls = {"ppo": sb3.PPO, "sac": sb3.SAC}[algo]
     model = cls("MlpPolicy", env, seed=config.seed, device="cpu", verbose=0)
+    model.set_logger(Logger(None, []))  # SB3's default logger makes a folder in the temp folder per run
     curve: list[TestResult] = []
 
     class Tester(BaseCallback):
