@@ -19,7 +19,7 @@ def test_walk_is_learned_within_30_simulated_minutes(seed: int) -> None:
 @pytest.mark.parametrize(
     ("problem", "minutes"),
     # CoT learns more slowly than the others (docs/results.md): 5 of 50 seeds had
-    # not walked after 60 minutes; seed 0 walks after about 67.
+    # not walked after 60 minutes; seed 0 walks after 5 (cot_baseline.toml, 2026-12-20).
     [("cot", 120.0), ("speed", 60.0), ("speed_cot", 60.0)],
 )
 def test_each_optimization_problem_learns_to_walk(problem: str, minutes: float) -> None:
