@@ -62,9 +62,11 @@ def test_each_documented_file_keeps_its_run_ids(path: Path, mode: str) -> None:
 
 
 def test_every_ablation_lists_only_its_change() -> None:
-    """An ablation names its baseline (``extends``) and sets no key to its baseline's value."""
+    """An ablation names its baseline (``extends``) and sets no key to its baseline's value, the
+    run settings' defaults included (a run key is compared with the baseline's resolved run)."""
     import tomllib
 
+    from metawalker.configtools import to_dict
     from metawalker.experiments.config import TABLES
 
     for path in DOCUMENTED_CONFIGS:
@@ -73,7 +75,8 @@ def test_every_ablation_lists_only_its_change() -> None:
             continue
         own = tomllib.loads(text)
         base = load_experiment(path.parent / own["extends"])
-        inherited = {"experiment": base.experiment.__dict__, "run": base.run}
+        resolved = to_dict(base.base_run())
+        inherited = {"experiment": base.experiment.__dict__, "run": base.run | resolved}
         for table in TABLES[:2]:
             for key, value in own.get(table, {}).items():
                 if key == "name" or key not in inherited[table]:
