@@ -87,6 +87,7 @@ def _scale(name: str, value):
         (_set("minutes", -5), None, "policy.config.minutes: must be in (0, 100000] min"),
         (_set("seed", 2**70), None, "policy.config.seed: must be an integer in [0, 2^63 - 1]"),
         (_set("seed", "3"), None, "policy.config.seed: expected an integer"),
+        (lambda meta: meta["config"].pop("seed"), None, "policy.config.seed: expected an integer, got None"),
         (_set("control_hz", float("nan")), None, "policy.config.control_hz"),
         (_set("test_every", 0), None, "policy.config.test_every"),
         (_set("randomize", "all"), None, "policy.config.randomize"),

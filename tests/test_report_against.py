@@ -32,6 +32,7 @@ def test_robustness_experiments_are_paired_over_their_seeds(two_robustness_exper
     assert code == 0
     rate = {n: results["experiments"][n]["robustness"]["rows"][0]["learned"][0] for n in ("base", "change")}
     rows = {r["experiment"]: r for r in results["against_baseline"]["robustness"]}
+    assert {r["judged_on"] for r in results["against_baseline"]["robustness"]} == {"own"}
     assert results["against_baseline"]["baseline"] == "base"
     assert rows["base"]["learned"][0] == rate["base"] and "against_baseline" not in rows["base"]
     diff = rate["change"] - rate["base"]
@@ -48,8 +49,12 @@ def test_verdict_floors_test_every_walker_again_and_the_pairing_uses_them(
     code, results = _report(out, "--baseline", "base", "--verdict-floors", "3")
     assert code == 0
     kept = results_folders.kept_on_three_floors(out)
-    rows = {r["experiment"]: r for r in results["against_baseline"]["robustness"]}
+    table = results["against_baseline"]["robustness"]
+    own = {r["experiment"]: r for r in table if r["judged_on"] == "own"}
+    rows = {r["experiment"]: r for r in table if r["judged_on"] == "verdict"}
+    assert own["base"]["floors"] == 2 and own["change"]["paired_floors"] == 2  # the runs' own, still
     assert rows["base"]["floors"] == 3 and rows["change"]["floors"] == 3
+    assert rows["change"]["paired_floors"] == 3
     manifest = json.loads((out / "manifest.json").read_text())
     (base_ids,) = [e["run_ids"] for e in manifest["experiments"] if e["name"] == "base"]
     (walker,) = [p for p in kept if p.stem in base_ids and (out / "runs" / p.stem / "policy.npz").is_file()]
@@ -70,6 +75,15 @@ def test_a_baseline_that_is_not_in_the_folder_is_a_one_line_error(
     assert len(err.strip().splitlines()) == 1 and "--baseline other: no such experiment" in err
     assert main(["report", str(two_robustness_experiments), "--windows", "0-10", "20-30"]) == 2
     assert "--windows needs --baseline" in capsys.readouterr().err
+    options = ["--baseline", "base", "--windows", "0-10", "20-30"]
+    assert main(["report", str(two_robustness_experiments), *options]) == 2
+    assert "--windows: compare learning experiments" in capsys.readouterr().err
+    # A wrong baseline is told before any controller is tested on more floors.
+    options = ["--baseline", "other", "--verdict-floors", "5"]
+    assert main(["report", str(two_robustness_experiments), *options]) == 2
+    assert not (two_robustness_experiments / "floors5-seed1000").exists()
+    assert main(["report", str(two_robustness_experiments), "--verdict-floors", "10001"]) == 2
+    assert "--verdict-floors must be in [1, 10000]" in capsys.readouterr().err
 
 
 def test_first_walks_count_a_seed_that_never_walked_as_its_run(tmp_path: Path) -> None:
@@ -137,6 +151,14 @@ def test_a_change_over_learning_time_is_set_against_the_baselines_paired_over_se
     assert speed["paired_seeds"] == 2
     assert speed["against_baseline"] == pytest.approx([0.075, 0.05, 0.10])
     assert speed["seeds"] == 3 and speed["change"][0] == pytest.approx((0.0 - 0.05 + 0.0) / 3)
+
+
+def test_a_first_window_of_zero_has_no_relative_change() -> None:
+    windows = ((0.0, 10.0), (20.0, 30.0))
+    run = _run(0, [(5, 0.5), (25, 0.5)])
+    run.curve[0]["return"] = 0.0
+    got = window_changes([run], windows)
+    assert "return" not in got[0] and got[0]["speed"] == pytest.approx(0.0)
 
 
 def test_windows_must_be_ordered() -> None:

@@ -40,7 +40,7 @@ from metawalker.experiments.transfer import (
 from metawalker.io.files import read_json
 from metawalker.io.store import ResultsStore, claim_folder, folder_lock
 from metawalker.report import analysis, beyond
-from metawalker.report.against import AgainstSettings
+from metawalker.report.against import AgainstSettings, check_baseline
 from metawalker.report.build import build_report, check_runs
 from metawalker.report.compare import write_compare_report
 
@@ -276,6 +276,13 @@ def write_report(
     against a baseline (``against``); ``notify`` is told of corrupt runs (one line each)."""
     out = Path(out)
     if (out / "manifest.json").is_file():
+        manifest = read_json(out / "manifest.json")
+        if (
+            against is not None
+            and isinstance(manifest, dict)
+            and isinstance(manifest.get("experiments"), list)
+        ):
+            check_baseline(out, manifest, against)  # before the tests that take long
         check_runs(ResultsStore(out), notify)  # first, so that the corrupt runs are told of once
         evaluate_candidates(out, workers=workers, progress=progress)
         retest_on_verdict_floors(out, floors=verdict_floors, workers=workers, progress=progress)

@@ -13,6 +13,7 @@ from metawalker.commands.common import (
     UsageError,
     emit,
     fmt,
+    int_at_least,
     positive_float,
     positive_int,
     seed_count,
@@ -352,6 +353,8 @@ def register_compare(sub: Any) -> None:
 
 def register_report(sub: Any) -> None:
     """The options of ``metawalker report``."""
+    from metawalker.experiments.config import MAX_EVAL_FLOORS
+
     rpt = sub.add_parser(
         "report",
         help="(re)write the report of a results folder (testing new download candidates and verdict "
@@ -381,7 +384,7 @@ def register_report(sub: Any) -> None:
     )
     pair.add_argument(
         "--verdict-floors",
-        type=positive_int("--verdict-floors"),
+        type=int_at_least("--verdict-floors", 1, MAX_EVAL_FLOORS),
         metavar="N",
         help="test every robustness experiment's walkers and PD on the first N floors of its evaluation "
         "seed (more than its eval_floors, which come first) and judge on them, as an experiment's "

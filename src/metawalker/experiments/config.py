@@ -91,7 +91,8 @@ ALL_SECTIONS = (*REPORT_SECTIONS["learning"], "long_runs")
 class Experiment:
     """One experiment of the paper (or of the user): the keys of an ``[experiment]`` table, each
     declared with its unit, doc and range (``docs/settings.md``); ``robustness`` keys act only in
-    a robustness experiment, ``ramp`` keys only in a ramp experiment."""
+    a robustness experiment, ``ramp`` keys only in a ramp experiment, and every key's range is
+    checked in every kind."""
 
     name: str = setting(
         dataclasses.MISSING, "", "short name (letters, digits, '-', '_'); the title of its report section"

@@ -457,6 +457,8 @@ def run_config(config: Any) -> RunConfig:
     :class:`ConfigError` naming the key (``policy.config.KEY``) of the first problem."""
     if not isinstance(config, dict):
         raise ConfigError(f"policy.config: expected a table, got {config!r}")
+    if not _int(config.get("seed")):  # the tile coder's seed: a run's config always records it
+        raise ConfigError(f"policy.config.seed: expected an integer, got {config.get('seed')!r}")
     if "preset" in config:  # a preset is expanded before a run is made: a config never holds one
         raise ConfigError(
             "policy.config.preset: unknown key (a run's config holds its settings, not a preset)"

@@ -162,15 +162,16 @@ def window_pairs(runs: list[Run], windows: tuple[tuple[float, float], ...]) -> d
 
 def window_changes(runs: list[Run], windows: tuple[tuple[float, float], ...]) -> dict[int, dict[str, float]]:
     """``{seed: {measure: relative change from the first window to the second}}`` of the runs that
-    walk in both windows (a measure missing where either window has none)."""
+    walk in both windows (a measure missing where either window has none, or the first is 0)."""
     return {
-        seed: {
-            key: b[key] / a[key] - 1.0
-            for key, _ in WINDOW_MEASURES
-            if a[key] is not None and b[key] is not None
-        }
+        seed: {key: b[key] / a[key] - 1.0 for key, _ in WINDOW_MEASURES if _comparable(a[key], b[key])}
         for seed, (a, b) in window_pairs(runs, windows).items()
     }
+
+
+def _comparable(first: float | None, second: float | None) -> bool:
+    """Whether a relative change from ``first`` to ``second`` exists (both measured, ``first`` not 0)."""
+    return first is not None and second is not None and first != 0
 
 
 def window_rows(
@@ -191,7 +192,7 @@ def window_rows(
                 windows,
             )
             for key, label in WINDOW_MEASURES:
-                both = [(a[key], b[key]) for a, b in pairs if a[key] is not None and b[key] is not None]
+                both = [(a[key], b[key]) for a, b in pairs if _comparable(a[key], b[key])]
                 row: dict[str, Any] = {
                     "experiment": name,
                     "problem": problem,
@@ -219,13 +220,14 @@ def window_rows(
 def robustness_rows(
     out: Path, experiments: dict[str, list[Run]], baseline: str, verdict_floors: dict[str, int]
 ) -> list[dict[str, Any]]:
-    """One row per robustness experiment and tile height: the learned walkers' mean success
-    ``[estimate, low, high]`` on the floors judged (``floors``: the experiment's verdict floors
-    where the folder keeps every walker's outcomes there, else the runs' own evaluation floors),
-    and (not the baseline) the difference from the baseline's over the seeds both have, on the
-    same floors, or ``not_paired``. On the runs' own floors the intervals resample seeds (each
-    seed's success rate); on verdict floors, seeds and floors."""
-    outcomes: dict[str, dict[float, tuple[int, dict[int, np.ndarray], bool]]] = {}
+    """Rows per robustness experiment and tile height: the learned walkers' mean success
+    ``[estimate, low, high]`` on the runs' own evaluation floors (``judged_on`` ``"own"``), and
+    on the experiment's verdict floors where the folder keeps every walker's outcomes there
+    (``"verdict"``); and (not the baseline) the difference from the baseline's row of the same
+    kind over the seeds both have and the floors both were tested on (the first
+    ``paired_floors`` of the same evaluation seed), or ``not_paired``. On the runs' own floors the
+    intervals resample seeds (each seed's success rate); on verdict floors, seeds and floors."""
+    tested: dict[tuple[str, str], dict[float, tuple[int, dict[int, np.ndarray]]]] = {}
     for name, runs in experiments.items():
         own: dict[float, dict[int, np.ndarray]] = defaultdict(dict)
         more: dict[float, dict[int, np.ndarray]] = defaultdict(dict)
@@ -239,36 +241,39 @@ def robustness_rows(
             n = verdict_floors.get(name, 0)
             if n and (kept := kept_outcomes(out, run.run_id, n)) is not None:
                 more[height][run.seed] = floor_outcomes(kept, run.max_footsteps)
-        outcomes[name] = {
-            h: (seeds_of[h], more[h], True) if set(more[h]) == set(walkers) else (seeds_of[h], walkers, False)
+        tested[name, "own"] = {h: (seeds_of[h], walkers) for h, walkers in own.items()}
+        tested[name, "verdict"] = {
+            h: (seeds_of[h], more[h])
             for h, walkers in own.items()
+            if more[h] and set(more[h]) == set(walkers)
         }
     rows = []
-    for name, by_height in outcomes.items():
-        for height, (eval_seed, walkers, on_more) in sorted(by_height.items()):
-            mat = np.array([walkers[s] for s in sorted(walkers)], dtype=float)
+    for (name, judged), by_height in tested.items():
+        on_more = judged == "verdict"
+        for height, (eval_seed, walkers) in sorted(by_height.items()):
+            floors = min(hits.size for hits in walkers.values())
+            mat = np.array([walkers[s][:floors] for s in sorted(walkers)], dtype=float)
             row: dict[str, Any] = {
                 "experiment": name,
+                "judged_on": judged,
                 "height_cm": height,
                 "seeds": len(walkers),
-                "floors": mat.shape[1],
+                "floors": floors,
                 "eval_seed": eval_seed,
                 "learned": _triple(_mean_interval(mat, on_more)),
             }
-            base = outcomes.get(baseline, {}).get(height)
+            base = tested.get((baseline, judged), {}).get(height)
             if name != baseline and base is not None:
-                b_seed, b_walkers, _ = base
+                b_seed, b_walkers = base
                 paired = sorted(set(walkers) & set(b_walkers))
-                b_floors = next(iter(b_walkers.values())).size
-                if (b_seed, b_floors) != (eval_seed, mat.shape[1]):
-                    row["not_paired"] = (
-                        f"judged on other floors ({mat.shape[1]} of seed {eval_seed}; the baseline "
-                        f"{b_floors} of seed {b_seed})"
-                    )
+                if b_seed != eval_seed:
+                    row["not_paired"] = f"other floors (eval seed {eval_seed}, the baseline's {b_seed})"
                 elif paired:
-                    diff = np.array([walkers[s] - b_walkers[s] for s in paired], dtype=float)
+                    n = min(floors, *(hits.size for hits in b_walkers.values()))
+                    diff = np.array([walkers[s][:n] - b_walkers[s][:n] for s in paired], dtype=float)
                     row["against_baseline"] = _triple(_mean_interval(diff, on_more))
                     row["paired_seeds"] = len(paired)
+                    row["paired_floors"] = n
             rows.append(row)
     return rows
 
@@ -281,6 +286,27 @@ def _mean_interval(outcomes: np.ndarray, floors_too: bool) -> Any:
     return bootstrap_interval(list(outcomes.mean(axis=1)))
 
 
+def check_baseline(out: Path, manifest: dict[str, Any], settings: AgainstSettings) -> str:
+    """The kind of the baseline experiment; ``ValueError`` (what to do) when the folder has no such
+    experiment, it is of a kind that is not paired, or ``windows`` are given for a robustness one."""
+    kinds = {e["name"]: e["kind"] for e in manifest["experiments"]}
+    if settings.baseline not in kinds:
+        raise ValueError(
+            f"--baseline {settings.baseline}: no such experiment in {out / 'manifest.json'} "
+            f"(those: {', '.join(kinds)})"
+        )
+    kind = kinds[settings.baseline]
+    if kind not in ("learning", "robustness"):
+        raise ValueError(
+            f"--baseline {settings.baseline}: a {kind} experiment; pair learning or robustness ones"
+        )
+    if settings.windows is not None and kind != "learning":
+        raise ValueError(
+            f"--windows: compare learning experiments; {settings.baseline} is a {kind} experiment"
+        )
+    return kind
+
+
 def against_baseline(
     out: Path,
     manifest: dict[str, Any],
@@ -289,16 +315,10 @@ def against_baseline(
     verdict_floors: dict[str, int],
 ) -> dict[str, list[dict[str, Any]]]:
     """The section's tables for results folder ``out``: ``learning_speed``, ``windows`` (with
-    ``settings.windows``) and ``robustness`` rows. ``ValueError`` when the baseline is not an
-    experiment of the folder."""
+    ``settings.windows``) and ``robustness`` rows of the experiments of the baseline's kind
+    (:func:`check_baseline`'s ``ValueError`` first)."""
     experiments = manifest["experiments"]
-    kinds = {e["name"]: e["kind"] for e in experiments}
-    if settings.baseline not in kinds:
-        raise ValueError(
-            f"--baseline {settings.baseline}: no such experiment in {out / 'manifest.json'} "
-            f"(those: {', '.join(kinds)})"
-        )
-    kind = kinds[settings.baseline]
+    kind = check_baseline(out, manifest, settings)
     runs = {
         e["name"]: load_runs(out, [r for r in e["run_ids"] if r not in corrupt])
         for e in experiments
@@ -309,15 +329,14 @@ def against_baseline(
         if settings.windows is not None:
             tables["windows"] = window_rows(runs, settings.baseline, settings.windows)
         return tables
-    if kind == "robustness":
-        return {"robustness": robustness_rows(out, runs, settings.baseline, verdict_floors)}
-    raise ValueError(f"--baseline {settings.baseline}: a {kind} experiment; pair learning or robustness ones")
+    return {"robustness": robustness_rows(out, runs, settings.baseline, verdict_floors)}
 
 
 __all__ = [
     "WINDOW_MEASURES",
     "AgainstSettings",
     "against_baseline",
+    "check_baseline",
     "first_walks",
     "learning_speed_rows",
     "paired_median_difference",

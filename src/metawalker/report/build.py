@@ -900,6 +900,7 @@ def _against(rep: _Report, tables: dict[str, list[dict[str, Any]]], settings: Ag
                 [
                     "experiment",
                     "max tile height [cm]",
+                    "floors",
                     "seeds x floors",
                     "mean success [95 %]",
                     f"minus {base}'s",
@@ -908,6 +909,7 @@ def _against(rep: _Report, tables: dict[str, list[dict[str, Any]]], settings: Ag
                     [
                         r["experiment"],
                         _f(r["height_cm"], "g"),
+                        "the runs' own" if r["judged_on"] == "own" else "verdict",
                         f"{r['seeds']} x {r['floors']}",
                         _est_ci(r["learned"]) if r["learned"] else "-",
                         paired(r, "+.3f"),
@@ -917,9 +919,10 @@ def _against(rep: _Report, tables: dict[str, list[dict[str, Any]]], settings: Ag
             )
         )
         rep.add(
-            "On the experiment's verdict floors where the folder keeps them (`metawalker report DIR "
-            "--verdict-floors N` tests every walker on N), else on the runs' own evaluation floors; the "
-            "intervals resample the seeds (on verdict floors the seeds and the floors)."
+            "On the runs' own evaluation floors, and on the experiment's verdict floors where the folder "
+            "keeps every walker's outcomes there (`metawalker report DIR --verdict-floors N` tests every "
+            "walker on N); a difference is over the floors both were tested on. The intervals resample "
+            "the seeds (on verdict floors the seeds and the floors)."
         )
 
 
