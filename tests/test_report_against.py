@@ -78,6 +78,12 @@ def test_a_baseline_that_is_not_in_the_folder_is_a_one_line_error(
     options = ["--baseline", "base", "--windows", "0-10", "20-30"]
     assert main(["report", str(two_robustness_experiments), *options]) == 2
     assert "--windows: compare learning experiments" in capsys.readouterr().err
+    assert (
+        main(["report", str(two_robustness_experiments), "--baseline", "base", "--windows", "9-5", "9-10"])
+        == 2
+    )
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "--windows 9-5: needs 0 <= FROM < TO" in err
     # A wrong baseline is told before any controller is tested on more floors.
     options = ["--baseline", "other", "--verdict-floors", "5"]
     assert main(["report", str(two_robustness_experiments), *options]) == 2

@@ -175,13 +175,11 @@ def _pd_option(text: str) -> Any:
 
 
 def _window(text: str) -> tuple[float, float]:
-    """A window of learning minutes ``FROM-TO``."""
+    """A window of learning minutes ``FROM-TO`` (its order checked by ``AgainstSettings``)."""
     try:
         lo, hi = (float(x) for x in text.split("-"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r}: a window is FROM-TO in minutes, e.g. 20-30") from None
-    if not 0 <= lo < hi:
-        raise argparse.ArgumentTypeError(f"{text!r}: needs 0 <= FROM < TO")
     return lo, hi
 
 
@@ -193,7 +191,10 @@ def _against_settings(args: argparse.Namespace) -> Any:
         if args.windows is not None:
             raise UsageError("metawalker report: --windows needs --baseline (the experiment to pair with)")
         return None
-    return AgainstSettings(args.baseline, tuple(args.windows) if args.windows else None)
+    try:
+        return AgainstSettings(args.baseline, tuple(args.windows) if args.windows else None)
+    except ValueError as exc:
+        raise UsageError(f"metawalker report: {exc}") from None
 
 
 def cmd_report(args: argparse.Namespace) -> int:

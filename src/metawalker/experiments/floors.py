@@ -45,11 +45,9 @@ def check_verdict_floors(experiments: list[dict[str, Any]], floors: int) -> None
     """Raise ``ValueError`` unless ``floors`` is more than every robustness experiment's
     ``eval_floors`` (the runs' own floors come first among the verdict floors)."""
     for e in experiments:
-        own = (
-            int((e.get("experiment") or {}).get("eval_floors", 0) or 0)
-            if e.get("kind") == "robustness"
-            else 0
-        )
+        if e.get("kind") != "robustness":
+            continue
+        own = int((e.get("experiment") or {}).get("eval_floors", 0) or 0)
         if floors and floors <= own:
             raise ValueError(
                 f"--verdict-floors {floors}: must be more than the {own} evaluation floors of {e['name']!r} "

@@ -814,14 +814,15 @@ def _against(rep: _Report, tables: dict[str, list[dict[str, Any]]], settings: Ag
         "overlap."
     )
 
-    def paired(row: dict[str, Any], fmt: str) -> str:
+    def paired(row: dict[str, Any], show: Callable[[list[float]], str]) -> str:
+        """A row's difference from the baseline's, shown by ``show``, or why there is none."""
         if row["experiment"] == base:
             return "(the baseline)"
         if "not_paired" in row:
             return f"not paired: {row['not_paired']}"
         if row.get("against_baseline") is None:
             return "no seeds in common"
-        return f"{_est_ci(row['against_baseline'], fmt)} ({_seeds(row['paired_seeds'])})"
+        return f"{show(row['against_baseline'])} ({_seeds(row['paired_seeds'])})"
 
     if "learning_speed" in tables:
         rep.add("\n### Minutes to the first walk\n")
@@ -841,7 +842,7 @@ def _against(rep: _Report, tables: dict[str, list[dict[str, Any]]], settings: Ag
                         r["problem"],
                         f"{r['walked']}/{r['seeds']}",
                         _est_ci(r["median"], ".1f") if r["median"] else "-",
-                        paired(r, "+.1f"),
+                        paired(r, lambda t: _est_ci(t, "+.1f")),
                         f"{r['walked_first']} / {r['walked_later']}" if "walked_first" in r else "-",
                     ]
                     for r in tables["learning_speed"]
@@ -877,13 +878,7 @@ def _against(rep: _Report, tables: dict[str, list[dict[str, Any]]], settings: Ag
                         _f(r["first"], ".4g"),
                         _f(r["second"], ".4g"),
                         _pct_triple(r["change"]),
-                        "(the baseline)"
-                        if r["experiment"] == base
-                        else (
-                            f"{_pct_triple(r['against_baseline'])} ({_seeds(r['paired_seeds'])})"
-                            if r.get("against_baseline")
-                            else "no seeds in common"
-                        ),
+                        paired(r, _pct_triple),
                     ]
                     for r in tables["windows"]
                 ],
@@ -912,7 +907,7 @@ def _against(rep: _Report, tables: dict[str, list[dict[str, Any]]], settings: Ag
                         "the runs' own" if r["judged_on"] == "own" else "verdict",
                         f"{r['seeds']} x {r['floors']}",
                         _est_ci(r["learned"]) if r["learned"] else "-",
-                        paired(r, "+.3f"),
+                        paired(r, lambda t: _est_ci(t, "+.3f")),
                     ]
                     for r in tables["robustness"]
                 ],

@@ -194,11 +194,7 @@ class GaitLogic:
     )
 
     def __post_init__(self) -> None:
-        check_settings(self)
-
-    def validate(self) -> None:
-        """Raise ``ValueError`` naming the first value outside its declared range."""
-        check_settings(self)
+        check_settings(self)  # a FieldError (a ValueError) naming the first value outside its range
 
 
 class Readings(NamedTuple):

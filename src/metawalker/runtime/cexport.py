@@ -507,7 +507,6 @@ def export_c(
     if learning and policy.task_spec().scheme().work_measure not in WORK_MEASURE_CODES:
         raise ValueError(f"unknown work measure {policy.task_spec().scheme().work_measure!r}")
     gait = gait if gait is not None else policy.task_spec().gait()
-    gait.validate()
     out = Path(out_dir)
     source = resources.files("metawalker.runtime") / "c"
     texts = {name: (source / name).read_text() for name in STATIC_FILES}

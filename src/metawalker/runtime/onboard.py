@@ -139,7 +139,6 @@ class OnboardController:
         self._positive_work = self.scheme.work_measure == "positive"
         self._pw0 = 0.0
         self.gait = gait if gait is not None else self.spec.gait()
-        self.gait.validate()
         self.episode_limits = keep_learning if episode_limits is None else episode_limits
         self.rules = (
             EndRules.of(self.spec.max_footsteps, self.spec.episode_timeout_s, self.control_dt_s)

@@ -230,7 +230,6 @@ class Walker:
         self.terrain: Terrain = terrain if terrain is not None else FlatTerrain()
         self.physics = physics if physics is not None else SimOptions()
         self.gait = gait if gait is not None else GaitLogic()
-        self.gait.validate()
         if not (isinstance(control_hz, int | float) and math.isfinite(control_hz) and control_hz > 0):
             raise ValueError(f"control rate must be a positive number of Hz, got {control_hz!r}")
         self.control_hz = float(control_hz)
