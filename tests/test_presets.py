@@ -12,7 +12,8 @@ from metawalker.configtools import ConfigError
 from metawalker.control.pd import PDController, PDGains
 from metawalker.experiments.tasks import Task
 from metawalker.io.policyfile import load_policy
-from metawalker.learning.qlambda import LearningController, QLambdaAgent
+from metawalker.learning.qlambda import GreedyPolicy, LearningController, QLambdaAgent
+from metawalker.learning.tilecoding import TileCoder
 from metawalker.runs import PRESETS, RunConfig, learn, make_episode
 from metawalker.runtime import OnboardController, run_loop
 from metawalker.runtime.robotstate import read_robot_state
@@ -184,17 +185,26 @@ def test_the_on_board_runtime_runs_the_residual_tick_by_tick_as_the_simulator(tm
     assert ctl.weights.tobytes() != policy.weights.tobytes()
 
 
+ALL_EXTRAS = ("swing_foot_height", "swing_foot_reach", "since_heel_strike", "footsteps")
+
+
 @pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc) on this machine")
-@pytest.mark.parametrize("learning", [False, True])
-def test_the_c_controller_runs_the_residual_as_the_on_board_runtime(tmp_path: Path, learning: bool) -> None:
+@pytest.mark.parametrize(
+    ("learning", "extras"), [(False, ()), (True, ()), (False, ALL_EXTRAS), (True, ALL_EXTRAS[::-1])]
+)
+def test_the_c_controller_runs_the_residual_as_the_on_board_runtime(
+    tmp_path: Path, learning: bool, extras: tuple[str, ...]
+) -> None:
     """The exported C controller, in its own process on the robot link (unpaced: no command late),
     runs Meta's PD with the learned offsets at every tick: its walk on tiles, greedy or learning, is
-    the NumPy runtime's bit for bit (which is the simulator's, above), and so are the weights."""
+    the NumPy runtime's bit for bit (which is the simulator's, above), and so are the weights; with
+    the extra state dimensions too."""
     from metawalker.runtime.cloop import CControllerProcess, build_robot_program, run_c_loop
     from metawalker.sim.link import SimLink
 
     config = RunConfig.from_dict(
         {"preset": "residual_robust", "seed": 4, "minutes": 0.3, "terrain": "tiles:1.5", "tiles": SMALL}
+        | ({"state_extras": list(extras)} if extras else {})
     )
     learn(config, out_dir=tmp_path)
     policy = load_policy(tmp_path / "policy.npz")
@@ -225,3 +235,117 @@ def test_the_c_controller_runs_the_residual_as_the_on_board_runtime(tmp_path: Pa
     if learning:
         assert got.episodes == expected.episodes
         assert read_robot_state(tmp_path / "robot.state").weights.tobytes() == ctl.weights.tobytes()
+
+
+# --------------------------------------------------------------------------- what the learner sees
+
+
+def test_state_extras_add_tile_coded_dimensions_and_keep_the_published_run_ids() -> None:
+    assert "state_extras" not in RunConfig(seed=7).to_dict()  # the paper's runs keep their ids
+    config = RunConfig(seed=7, state_extras=("footsteps", "swing_foot_height"))
+    tiles = config.tiles
+    assert tiles.n_state == 8
+    assert tiles.state_ranges[6:] == ((0.0, 16.0), (-0.02, 0.27))  # the extras' defaults, in their order
+    assert tiles.state_tiles[6:] == (4, 5)
+    spelled = RunConfig.from_dict(
+        {"seed": 7, "state_extras": ["footsteps", "swing_foot_height"], "tiles": tiles.to_dict()}
+    )
+    assert spelled == config
+    ids = {Task("learn", config=c, label="x").run_id for c in (config, spelled)}
+    assert len(ids) == 1
+    assert RunConfig.from_dict(config.to_dict()) == config
+
+
+@pytest.mark.parametrize(
+    ("run", "message"),
+    [
+        ({"state_extras": ["knee_height"]}, r"state_extras\[0\]: must be one of swing_foot_height"),
+        ({"state_extras": ["footsteps", "footsteps"]}, "'footsteps' is named twice"),
+        (
+            {"state_extras": ["footsteps"], "tiles": {"state_ranges": [[0, 1]] * 8, "state_tiles": [5] * 8}},
+            r"tiles\.state_ranges: needs 6 entries .* or 7",
+        ),
+        ({"tiles": {"state_ranges": [[0, 1]] * 7, "state_tiles": [5] * 7}}, r"tiles\.state_ranges: needs 6"),
+    ],
+)
+def test_bad_state_extras_are_refused_by_name(run: dict, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        RunConfig.from_dict(run, "run")
+
+
+class _SeeingPD(PDController):
+    state_extras = ALL_EXTRAS
+
+
+def test_the_extras_are_the_ankles_where_mujoco_puts_them_and_the_logic_s_clock_and_count() -> None:
+    import mujoco
+
+    from metawalker.task.spec import TaskSpec
+
+    episode = make_episode(TaskSpec(terrain="tiles:1.5:3", max_footsteps=16), scheme=False)
+    walker = episode.walker
+    model, kin = walker.model, mujoco.MjData(walker.model)
+    ankles = [model.joint(f"ankle_{side}").id for side in "LR"]
+    rows = []
+
+    def check(ep: Episode) -> None:
+        kin.qpos[:] = walker.data.qpos
+        mujoco.mj_kinematics(model, kin)  # data.xanchor is of the step's start: recompute it
+        stance = 0 if walker.stance == "L" else 1
+        swing, ahead = kin.xanchor[ankles[1 - stance]], kin.xanchor[ankles[stance]]
+        rows.append((*walker.obs[6:], swing[2] - ahead[2], swing[0] - ahead[0], walker.footsteps))
+
+    summary = run_episode(episode, _SeeingPD(PDGains(40.0, 2.0, 0.7)), on_step=check)
+    assert summary.footsteps == 16
+    x = np.array(rows)
+    assert walker.obs.shape == (10,)
+    np.testing.assert_allclose(x[:, 0], x[:, 4], rtol=0, atol=1e-12)  # swing ankle height above the stance's
+    np.testing.assert_allclose(x[:, 1], x[:, 5], rtol=0, atol=1e-12)  # and its lead
+    assert x[:, 0].max() > 0.1 and x[:, 1].min() < -0.3 < 0.3 < x[:, 1].max()
+    assert np.array_equal(x[:, 3], x[:, 6])  # the footsteps so far
+    clock = x[1:, 2]
+    restarts = np.flatnonzero(np.diff(clock) < 0) + 1
+    assert len(restarts) >= 16 and np.all(clock[restarts] < 0.04)  # reset at every heel strike
+    # Without extras the walker is back to the six dimensions.
+    run_episode(episode, PDController())
+    assert walker.obs.shape == (6,)
+
+
+def test_a_policy_that_sees_extras_runs_on_board_as_in_the_simulator(tmp_path: Path) -> None:
+    config = RunConfig.from_dict(
+        {
+            "preset": "residual_robust",
+            "state_extras": list(ALL_EXTRAS),
+            "seed": 4,
+            "minutes": 0.3,
+            "terrain": "tiles:1.5",
+        }
+    )
+    result = learn(config, out_dir=tmp_path)
+    assert len(set(result.agent.weights.tolist())) > 1
+    policy = load_policy(tmp_path / "policy.npz")
+    assert policy.metadata["state"][6:] == list(ALL_EXTRAS)
+    greedy = policy.greedy_controller()
+    assert greedy.state_extras == ALL_EXTRAS
+    walk = _traced(config, greedy, "tiles:1.5:3")
+    _replay(OnboardController.from_file(tmp_path / "policy.npz"), *walk[:4])
+    agent = QLambdaAgent(policy.coder, config.learner, config.seed, weights=policy.weights)
+    learner = LearningController(
+        agent, 1 / config.control_hz, policy.metadata["learning_time_s"], config.inner_pd(), ALL_EXTRAS
+    )
+    walks = [_traced(config, learner, f"tiles:1.5:{k}") for k in (5, 6)]
+    ctl = OnboardController.from_file(tmp_path / "policy.npz", keep_learning=True)
+    for walk in walks:
+        _replay(ctl, *walk[:4])
+    assert ctl.weights.tobytes() == agent.weights.tobytes() != policy.weights.tobytes()
+
+
+def test_a_state_of_the_wrong_size_is_refused_not_hashed(tmp_path: Path) -> None:
+    config = RunConfig(seed=2, state_extras=("footsteps",))
+    agent = QLambdaAgent(TileCoder(config.tiles, config.actions(), seed=2), config.learner, 2)
+    with pytest.raises(ValueError, match="the tile coder has 7 state dimensions, the state 8"):
+        agent.greedy_controller(state_extras=("swing_foot_height", "since_heel_strike"))
+    blind = GreedyPolicy(agent.weights, agent.coder, state_extras=("footsteps",))
+    blind.state_extras = ()  # as if a loop forgot to set the walker up
+    with pytest.raises(ValueError, match="the state has 6 dimensions, the policy's tile coder 7"):
+        run_episode(make_episode(config, scheme=False), blind)

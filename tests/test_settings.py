@@ -122,8 +122,13 @@ def test_every_option_of_a_setting_is_built_from_its_declaration() -> None:
                 assert "--" + name.replace("_", "-") in action.option_strings, (command, name)
                 assert action.default is None, (command, name)
                 assert d["doc"] in action.help and action.help.endswith(_help_of(d)), (command, name)
-                if d["range"] is not None and d["range"].choices is not None:
+                if d["range"] is not None and d["range"].choices is not None and d["type"] == "str":
                     assert tuple(action.choices) == d["range"].choices, (command, name)
+                elif d["range"] is not None and d["range"].choices is not None:  # a list of the choices
+                    choices = d["range"].choices
+                    assert action.type(",".join(choices)) == choices and action.type("") == (), name
+                    with pytest.raises(argparse.ArgumentTypeError, match="'nope' is not one of"):
+                        action.type(f"{choices[0]},nope")
     assert NOT_THE_SETTING.isdisjoint(seen)
     options = set(SESSION) - {"terrain_changes"}  # a list of tables: --set or TOML
     assert {name for command, name in seen if command == "learn"} == set(SETTINGS) | options
@@ -169,6 +174,9 @@ def _range_cases() -> list[tuple[str, Any, bool]]:
     cases = []
     for name, d in RANGED.items():
         r = d["range"]
+        if r.choices is not None and d["type"] != "str":  # a list of the choices
+            cases += [(name, (choice,), True) for choice in r.choices] + [(name, ("nowhere",), False)]
+            continue
         if r.choices is not None:
             cases += [(name, choice, True) for choice in r.choices] + [(name, "nowhere", False)]
             continue
@@ -197,6 +205,8 @@ def _flags(values: dict[str, Any]) -> list[str]:
     for k, v in values.items():
         if isinstance(v, dict):
             flags += [f"--set={k}.{key}={value}" for key, value in v.items()]
+        elif isinstance(v, tuple):
+            flags.append(f"--{k.replace('_', '-')}={','.join(v)}")
         else:
             flags.append(f"--{k.replace('_', '-')}={v}")
     return flags
@@ -230,7 +240,10 @@ def test_every_declared_range_is_enforced_alike_by_the_config_the_command_line_a
             assert getattr(TaskSpec(**{name: value}, **also), name) == value
             assert getattr(MetaEnv(**{name: value}, **also).task, name) == value
         return
-    must = re.escape(f"{name}: must be {r.must(d['unit'])}, got {value!r}")
+    if isinstance(value, tuple):  # a list's first value
+        must = re.escape(f"{name}[0]: must be {r.must(d['unit'])}, got {value[0]!r}")
+    else:
+        must = re.escape(f"{name}: must be {r.must(d['unit'])}, got {value!r}")
     with pytest.raises(ConfigError, match=must):
         RunConfig.from_dict({name: value} | also)
     with pytest.raises(UsageError) as refused:

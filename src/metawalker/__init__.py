@@ -5,7 +5,7 @@ Wisse, Karssen, TU Delft 2005), its own PD hip controller, and the paper's
 learning controller: Watkins' Q(lambda) on CMAC tile coding.
 """
 
-__version__ = "0.6.0"
+__version__ = "0.7.0"
 
 
 def _register() -> None:

@@ -196,8 +196,9 @@ class Session:
         self.config = config
         self.agent = agent
         inner_pd = config.inner_pd()
-        self.learner = LearningController(agent, 1.0 / config.control_hz, learning_time_s, inner_pd)
-        self.greedy = agent.greedy_controller(inner_pd=inner_pd)
+        extras = config.state_extras
+        self.learner = LearningController(agent, 1.0 / config.control_hz, learning_time_s, inner_pd, extras)
+        self.greedy = agent.greedy_controller(inner_pd=inner_pd, state_extras=extras)
         self.learning_runs = learning_runs
         self.terrain_spec = config.terrain
         self.episode = make_episode(config)

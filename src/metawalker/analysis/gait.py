@@ -57,7 +57,7 @@ from metawalker.robot.params import GRAVITY_MPS2
 from metawalker.robot.terrain import TileTerrain
 from metawalker.sim import SimStatus
 from metawalker.sim.walker import PAPER_INITIAL, InitialCondition, Walker
-from metawalker.task import Controller, Outcome
+from metawalker.task import Controller, Outcome, use_controller
 
 SectionKind = Literal["crossing", "tick"]
 
@@ -157,12 +157,6 @@ class _Addr:
         self.vhip = (v("hip_L"), v("hip_R"))
         self.vknee = (v("knee_L"), v("knee_R"))
         self.vankle = (v("ankle_L"), v("ankle_R"))
-
-
-def use_controller(walker: Walker, controller: Controller) -> None:
-    """Switch the walker's in-loop PD to the controller's (or off), as ``run_episode`` does."""
-    inner = getattr(controller, "inner_pd", None)
-    walker.set_pd(*(inner if inner is not None else (None,)))
 
 
 def section_kind(walker: Walker, controller: Controller) -> SectionKind:

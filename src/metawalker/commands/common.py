@@ -154,6 +154,19 @@ def setting_type(flag: str, bounds: Any, unit: str, integer: bool) -> Callable[[
     return parse
 
 
+def names_type(flag: str, choices: tuple[str, ...]) -> Callable[[str], tuple[str, ...]]:
+    """An argparse type for a comma-separated list of ``choices`` (``""``: none)."""
+
+    def parse(text: str) -> tuple[str, ...]:
+        names = tuple(n.strip() for n in text.split(",") if n.strip())
+        for name in names:
+            if name not in choices:
+                raise argparse.ArgumentTypeError(f"{flag}: {name!r} is not one of {', '.join(choices)}")
+        return names
+
+    return parse
+
+
 def spec_options(
     parser: argparse.ArgumentParser,
     names: Sequence[str],
@@ -184,6 +197,10 @@ def spec_options(
             kind = str
             if bounds is not None:
                 extra["choices"] = bounds.choices
+        elif d["type"] == "tuple[str, ...]":
+            kind = names_type(flags[0], bounds.choices)
+            shown = f"; range {bounds.text()}"
+            extra["metavar"] = "NAME,..."  # comma-separated
         elif bounds is None:
             kind = int if d["type"] == "int" else float
         else:

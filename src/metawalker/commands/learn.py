@@ -114,7 +114,7 @@ def cmd_learn(args: argparse.Namespace) -> int:
     return 130 if result.summary["interrupted"] else 0
 
 
-SESSION_SETTINGS = ("seed", "minutes", "randomize", "test_every", *RESIDUAL_DEFAULTS)
+SESSION_SETTINGS = ("seed", "minutes", "randomize", "test_every", "state_extras", *RESIDUAL_DEFAULTS)
 """The learning session's own settings (``RunConfig``'s, beyond the task's) with an option of ``learn``:
 all but ``terrain_changes``, a list of tables (``--set`` or TOML), and the learner's and tile coder's
 (``--set learner.KEY=...``)."""
@@ -128,7 +128,12 @@ def register_learn(sub: Any) -> None:
     spec_options(lp, ("seed",), "the --from policy's, else ", RunConfig)
     spec_options(lp, ("minutes",), "", RunConfig)
     lp.add_argument("--force-rate", action="store_true", help="continue a policy at another rate")
-    spec_options(lp, ("randomize", "test_every", *RESIDUAL_DEFAULTS), "the --from policy's, else ", RunConfig)
+    spec_options(
+        lp,
+        ("randomize", "test_every", "state_extras", *RESIDUAL_DEFAULTS),
+        "the --from policy's, else ",
+        RunConfig,
+    )
     lp.add_argument(
         "--preset",
         choices=list(PRESETS),

@@ -35,6 +35,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     from metawalker.io.gif import GifWriter
     from metawalker.report.stats import spread
+    from metawalker.robot.logic import STATE_NAMES
     from metawalker.runs import make_episode
     from metawalker.sim.stickfigure import StickFigureRenderer, snapshot
     from metawalker.task.episode import Episode, run_episode
@@ -87,7 +88,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "step_frequency_hz": summary.footsteps / summary.time_s if summary.time_s else 0.0,
     }
     if coder is not None:
-        result["state_outside_tile_ranges"] = coder.outside_ranges(np.array(states))
+        names = (*STATE_NAMES, *getattr(controller, "state_extras", ()))
+        result["state_outside_tile_ranges"] = coder.outside_ranges(np.array(states), names)
     if gif is not None:
         result["animation"] = str(gif.close())
 

@@ -166,7 +166,8 @@ class Policy:
         """A controller that runs the policy greedily (no learning, no exploration)."""
         problem = self.config.get("problem", "")
         name = f"learned ({problem})" if problem else "learned"
-        return GreedyPolicy(self.weights, self.coder, name, residual_inner_pd(self.config))
+        extras = tuple(self.config.get("state_extras", ()))
+        return GreedyPolicy(self.weights, self.coder, name, residual_inner_pd(self.config), extras)
 
 
 def config_init(config: dict[str, Any], table_size: int) -> WeightInit:
@@ -226,7 +227,7 @@ def save_policy(
         "metawalker": __version__,
         "numpy": np.__version__,
         "symmetry": SYMMETRY,
-        "state": list(STATE_NAMES),
+        "state": [*STATE_NAMES, *config.get("state_extras", ())],
         "config": config,
         "seed": config["seed"],
         "learning_time_s": learning_time_s,
@@ -478,6 +479,9 @@ def check_arrays(meta: dict[str, Any], data: dict[str, np.ndarray]) -> None:
     if not isinstance(config, dict):
         raise ValueError("config is not a table")
     run = run_config(config)
+    state = [*STATE_NAMES, *run.state_extras]
+    if meta.get("state", state) != state:
+        raise ValueError(f"state {meta['state']!r}, the config says {state} (config.state_extras)")
     n_actions, limit, residual = run.learner.n_actions, run.torque_limit_nm, run.residual_pd_nm
     actions = data["actions"]
     if actions.shape != (n_actions,):
@@ -514,7 +518,7 @@ def coder_from_arrays(meta: dict[str, Any], data: dict[str, np.ndarray]) -> Tile
     """Rebuild the tile coder exactly as stored (independent of how it was seeded)."""
     tiles = from_dict(TileCodingConfig, meta["config"].get("tiles", {}), "policy.config.tiles")
     coder = TileCoder(tiles, data["actions"], seed=int(meta["config"]["seed"]))
-    n, dims = tiles.n_tilings, len(STATE_NAMES) + 1
+    n, dims = tiles.n_tilings, tiles.n_state + 1
     shapes = {
         "coder_lows": (dims,),
         "coder_inv_widths": (dims,),

@@ -9,7 +9,7 @@ domain randomisation), each declared with :func:`~metawalker.configtools.setting
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -18,7 +18,14 @@ from metawalker.configtools import ConfigError, FieldError, from_dict, to_dict
 from metawalker.control.gains import RESIDUAL_DEFAULTS, RESIDUAL_RANGES, residual_inner_pd, residual_offsets
 from metawalker.learning.qlambda import LearnerParams
 from metawalker.learning.tilecoding import TileCodingConfig
-from metawalker.robot.logic import GaitLogic
+from metawalker.robot.logic import (
+    EXTRA_STATE_NAMES,
+    EXTRA_STATE_RANGES,
+    EXTRA_STATE_TILES,
+    STATE_NAMES,
+    GaitLogic,
+    state_extra_codes,
+)
 from metawalker.task.spec import (
     GAIT_SETTINGS,
     MAX_MINUTES,
@@ -51,6 +58,7 @@ imports MuJoCo, which the on-board runtime's policy loader must not; a test keep
 
 OMITTED_AT_DEFAULT = {
     "randomize": "none",
+    "state_extras": [],
     "motor_lag_ms": 0.0,
     **{name: getattr(GaitLogic, name) for name in GAIT_SETTINGS},
     **RESIDUAL_DEFAULTS,
@@ -142,6 +150,25 @@ MAX_TEST_EVERY = 10**6
 """The longest gap between test runs (learning runs)."""
 
 
+def with_extras(tiles: TileCodingConfig, codes: tuple[int, ...]) -> TileCodingConfig:
+    """``tiles`` over the six state dimensions and the extras ``codes``: where its ranges and tile
+    counts name the six only, the extras' defaults (``robot.logic.EXTRA_STATE_*``) follow them."""
+    n, want = len(STATE_NAMES), len(STATE_NAMES) + len(codes)
+    if tiles.n_state == want:
+        return tiles
+    if tiles.n_state != n:
+        raise FieldError(
+            "tiles.state_ranges",
+            f"needs {n} entries (the extras then take their defaults) or {want}, one per state dimension "
+            f"with state_extras = {[EXTRA_STATE_NAMES[c] for c in codes]}, got {tiles.n_state}",
+        )
+    return replace(
+        tiles,
+        state_ranges=(*tiles.state_ranges, *(EXTRA_STATE_RANGES[c] for c in codes)),
+        state_tiles=(*tiles.state_tiles, *(EXTRA_STATE_TILES[c] for c in codes)),
+    )
+
+
 def _residual(name: str, doc: str) -> Any:
     """The setting of the residual's PD field ``name``: its default and range from
     :data:`~metawalker.control.gains.RESIDUAL_RANGES` (which ``--pd KP,KD,REF`` checks too)."""
@@ -179,6 +206,15 @@ class RunConfig(TaskSpec):
         20, "learning runs", "a test run after every this many learning runs", low=1, high=MAX_TEST_EVERY
     )
     learner: LearnerParams = field(default_factory=LearnerParams)
+    state_extras: tuple[str, ...] = setting(
+        (),
+        "",
+        "what the learner sees beyond the paper's 6-D state, appended in this order (each a tile-coded "
+        "dimension; its range and tiles follow tiles.state_ranges' and tiles.state_tiles' six, or take "
+        "their defaults): the swing foot's height and reach from the joint angles, the time since heel "
+        "strike, the footsteps so far; none: the paper",
+        choices=EXTRA_STATE_NAMES,
+    )
     tiles: TileCodingConfig = field(default_factory=TileCodingConfig)
     randomize: str = setting(
         "none",
@@ -205,6 +241,11 @@ class RunConfig(TaskSpec):
 
     def __post_init__(self) -> None:
         super().__post_init__()  # every declared range (the residual's too), the task's checks
+        try:
+            codes = state_extra_codes(self.state_extras)
+        except ValueError as exc:
+            raise FieldError("state_extras", str(exc)) from None
+        object.__setattr__(self, "tiles", with_extras(self.tiles, codes))
         if self.randomize != "none" and (self.terrain != "flat" or self.terrain_changes):
             raise FieldError(
                 "randomize",

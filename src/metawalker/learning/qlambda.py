@@ -49,6 +49,7 @@ from metawalker.learning.arithmetic import (
     step,
 )
 from metawalker.learning.tilecoding import TileCoder
+from metawalker.robot.logic import STATE_SIZE
 
 if TYPE_CHECKING:
     from metawalker.task.spec import Outcome
@@ -334,10 +335,33 @@ class QLambdaAgent:
         self.greedy(state)
         return self._q.copy()
 
-    def greedy_controller(self, name: str = "learned", inner_pd: tuple | None = None) -> GreedyPolicy:
+    def greedy_controller(
+        self, name: str = "learned", inner_pd: tuple | None = None, state_extras: tuple[str, ...] = ()
+    ) -> GreedyPolicy:
         """A controller that runs the agent's current weights greedily (shared, not copied);
-        ``inner_pd`` as :class:`GreedyPolicy` takes it."""
-        return GreedyPolicy(self.weights, self.coder, name, inner_pd)
+        ``inner_pd`` and ``state_extras`` as :class:`GreedyPolicy` takes them."""
+        return GreedyPolicy(self.weights, self.coder, name, inner_pd, state_extras)
+
+
+def check_state_fits(coder: TileCoder, state_extras: tuple[str, ...]) -> None:
+    """Raise ``ValueError`` unless ``coder`` codes the six state dimensions and ``state_extras``:
+    a state of another size would hash to other weights without a word."""
+    want = STATE_SIZE + len(state_extras)
+    if coder.config.n_state != want:
+        raise ValueError(
+            f"the tile coder has {coder.config.n_state} state dimensions, the state {want} "
+            f"(6 and the extras {list(state_extras)})"
+        )
+
+
+def check_state_size(obs: np.ndarray, coder: TileCoder) -> None:
+    """Raise ``ValueError`` unless the state ``obs`` has the coder's number of dimensions."""
+    if obs.shape != (coder.config.n_state,):
+        raise ValueError(
+            f"the state has {obs.shape[0] if obs.ndim == 1 else obs.shape} dimensions, the policy's tile "
+            f"coder {coder.config.n_state}: run it with its state_extras (run_episode sets them "
+            "from the controller)"
+        )
 
 
 class GreedyPolicy:
@@ -351,13 +375,22 @@ class GreedyPolicy:
     :param inner_pd: ``None`` (the paper: the action is the hip torque), or Meta's PD law,
         its rate and ``True`` (``(gains, rate_hz, True)``): the PD runs in the physics loop
         and the action is a residual offset added to its torque (see ``Walker.set_pd``).
+    :param state_extras: the extra state dimensions the coder's state has after the six
+        (``robot.logic.EXTRA_STATE_NAMES``), which the Walker appends (``Walker.set_state_extras``).
     """
 
     def __init__(
-        self, weights: np.ndarray, coder: TileCoder, name: str = "learned", inner_pd: tuple | None = None
+        self,
+        weights: np.ndarray,
+        coder: TileCoder,
+        name: str = "learned",
+        inner_pd: tuple | None = None,
+        state_extras: tuple[str, ...] = (),
     ) -> None:
+        check_state_fits(coder, state_extras)
         self.name = name
         self.inner_pd = inner_pd
+        self.state_extras = tuple(state_extras)
         self.coder = coder
         self._w = weights
         self._coder_args = coder.kernel_args()
@@ -367,7 +400,8 @@ class GreedyPolicy:
         self._greedy = kernels().greedy_action
 
     def reset(self, obs: np.ndarray) -> None:
-        """A greedy policy keeps no memory between episodes."""
+        """A greedy policy keeps no memory between episodes; the state must have its coder's size."""
+        check_state_size(obs, self.coder)
 
     def action(self, obs: np.ndarray) -> int:
         """Index of the greedy action for the stance/swing state ``obs``."""
@@ -394,6 +428,7 @@ class LearningController:
     :param control_dt_s: the control step (s), the time one transition takes.
     :param learning_time_s: learning time already behind the agent (s).
     :param inner_pd: as :class:`GreedyPolicy` takes it (a residual on Meta's PD), or ``None``.
+    :param state_extras: as :class:`GreedyPolicy` takes them.
     """
 
     name = "qlambda"
@@ -404,9 +439,12 @@ class LearningController:
         control_dt_s: float,
         learning_time_s: float = 0.0,
         inner_pd: tuple | None = None,
+        state_extras: tuple[str, ...] = (),
     ) -> None:
+        check_state_fits(agent.coder, state_extras)
         self.agent = agent
         self.inner_pd = inner_pd
+        self.state_extras = tuple(state_extras)
         self.learning_time_s = learning_time_s
         self.blowups = 0
         self._dt = control_dt_s
@@ -418,6 +456,7 @@ class LearningController:
 
     def reset(self, obs: np.ndarray) -> None:
         """Begin an episode: the first action, at the current exploration rate."""
+        check_state_size(obs, self.agent.coder)
         self._steps = 0
         self._action = self.agent.begin(obs, self._eps0 * self._decay**self.learning_time_s)
 

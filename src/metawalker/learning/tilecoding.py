@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from metawalker.configtools import FieldError, check_settings, setting
-from metawalker.robot.logic import STATE_NAMES  # the state's one layout (robot.logic.STATE_LAYOUT)
+from metawalker.robot.logic import EXTRA_STATE_NAMES, STATE_NAMES  # the state's layout (robot.logic)
 
 DEFAULT_STATE_RANGES = (
     (-0.4, 0.4),
@@ -80,14 +80,29 @@ class TileCodingConfig:
     )
 
     def __post_init__(self) -> None:
-        if len(self.state_ranges) != len(STATE_NAMES):
-            raise FieldError("state_ranges", f"needs {len(STATE_NAMES)} (low, high) pairs")
-        if len(self.state_tiles) != len(STATE_NAMES):
-            raise FieldError("state_tiles", f"needs {len(STATE_NAMES)} tile counts")
+        n, most = len(STATE_NAMES), len(STATE_NAMES) + len(EXTRA_STATE_NAMES)
+        if not n <= len(self.state_ranges) <= most:
+            raise FieldError(
+                "state_ranges",
+                f"needs {n} (low, high) pairs, one per state dimension (up to {most} with state_extras), "
+                f"got {len(self.state_ranges)}",
+            )
+        if len(self.state_tiles) != len(self.state_ranges):
+            raise FieldError(
+                "state_tiles",
+                f"needs a tile count per state dimension, as state_ranges has: {len(self.state_ranges)}, "
+                f"got {len(self.state_tiles)}",
+            )
         check_settings(self)
-        for i, (name, (lo, hi)) in enumerate(zip(STATE_NAMES, self.state_ranges, strict=True)):
+        for i, (lo, hi) in enumerate(self.state_ranges):
             if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
+                name = STATE_NAMES[i] if i < n else f"extra state dimension {i - n + 1}"
                 raise FieldError(f"state_ranges[{i}]", f"({name}) needs high > low, got {(lo, hi)}")
+
+    @property
+    def n_state(self) -> int:
+        """Number of state dimensions: the six of the stance/swing state and the run's extras."""
+        return len(self.state_ranges)
 
     @property
     def cells_per_tiling(self) -> int:
@@ -145,19 +160,23 @@ class TileCoder:
         """Number of tilings."""
         return self.config.n_tilings
 
-    def outside_ranges(self, states: np.ndarray) -> dict[str, float]:
-        """Share of ``states`` (rows of stance/swing states) that lie outside the coder's
-        input ranges: per dimension (keys :data:`STATE_NAMES`) and in any of them (``any``).
+    def outside_ranges(self, states: np.ndarray, names: tuple[str, ...] = STATE_NAMES) -> dict[str, float]:
+        """Share of ``states`` (rows of states, dimensions ``names``) that lie outside the coder's
+        input ranges: per dimension (keys ``names``) and in any of them (``any``).
 
         Such a state is clipped to the range's edge, so the coder cannot tell it from others
         beyond that edge; the share says how much of a gait the ranges miss.
         """
-        x = np.asarray(states, dtype=np.float64).reshape(-1, len(STATE_NAMES))
+        if len(names) != self.config.n_state:
+            raise ValueError(
+                f"outside_ranges: the coder has {self.config.n_state} state dimensions, not {len(names)}"
+            )
+        x = np.asarray(states, dtype=np.float64).reshape(-1, len(names))
         if len(x) == 0:
             raise ValueError("outside_ranges: no states given")
         lo, hi = np.array(self.config.state_ranges, dtype=np.float64).T
         out = (x < lo) | (x > hi)
-        return {name: float(share) for name, share in zip(STATE_NAMES, out.mean(axis=0), strict=True)} | {
+        return {name: float(share) for name, share in zip(names, out.mean(axis=0), strict=True)} | {
             "any": float(out.any(axis=1).mean())
         }
 

@@ -99,6 +99,36 @@ STATE_NAMES = tuple(name for name, _, _ in STATE_LAYOUT)
 """The six state dimensions' names, in the layout's order."""
 STATE_SIZE = len(STATE_LAYOUT)
 
+# What the learner may see beyond the 6-D state (state_extras): each from the robot's own
+# encoders and logic, nothing it cannot know (no floor, no time left). Written after the
+# six, in the order a run names them, by extra_state.
+EXTRA_SWING_FOOT_HEIGHT = 0
+EXTRA_SWING_FOOT_REACH = 1
+EXTRA_SINCE_HEEL_STRIKE = 2
+EXTRA_FOOTSTEPS = 3
+EXTRA_STATE_LAYOUT = (
+    ("swing_foot_height", "m", "the swing ankle's height above the stance ankle, from the joint angles"),
+    ("swing_foot_reach", "m", "the swing ankle's lead over the stance ankle, from the joint angles"),
+    ("since_heel_strike", "s", "time since the last heel strike (the foot switches)"),
+    ("footsteps", "", "footsteps counted since the start (the logic's count)"),
+)
+"""Each extra state dimension at its code: (name, unit, description)."""
+EXTRA_STATE_NAMES = tuple(name for name, _, _ in EXTRA_STATE_LAYOUT)
+"""The extra state dimensions' names, by code."""
+EXTRA_STATE_RANGES = (
+    (-0.02, 0.27),
+    (-0.46, 0.46),
+    (0.0, 1.0),
+    (0.0, 16.0),
+)
+"""Default range of occurrence of each extra dimension (its unit), by code: measured on the gain
+grid's most tile-robust PD (Kp 40, Kd 2, 0.7 rad) and Meta's PD on the flat floor and 1.5 cm
+tiles after the first 5 s (0.5-99.5 % of their decisions: -0.008..0.251 m, -0.442..0.439 m,
+0.004..1.544 s, padded; the time's 99.5 % is of slow stumbling steps, cut at 1 s); the
+footsteps span the walk problem's 16."""
+EXTRA_STATE_TILES = (5, 5, 5, 4)
+"""Default tiles over each extra dimension's range, by code."""
+
 
 MAX_TOUCH_THRESHOLD_N = 100.0
 """The largest foot-switch threshold (N): short of the robot's weight (11 kg, 108 N)."""
@@ -364,6 +394,53 @@ def stance_swing_state(
     obs[SWING_SHANK_RATE] = obs[SWING_THIGH_RATE] + sw_knee_rate
 
 
+def state_extra_codes(names) -> tuple[int, ...]:
+    """The codes (``EXTRA_*``) of the extra state dimensions ``names``, in their order.
+
+    :raises ValueError: a name that is not one of :data:`EXTRA_STATE_NAMES`, or a repeated one.
+    """
+    codes = []
+    for name in names:
+        if name not in EXTRA_STATE_NAMES:
+            raise ValueError(f"unknown extra state {name!r} (the extras: {', '.join(EXTRA_STATE_NAMES)})")
+        if EXTRA_STATE_NAMES.index(name) in codes:
+            raise ValueError(f"extra state {name!r} is named twice")
+        codes.append(EXTRA_STATE_NAMES.index(name))
+    return tuple(codes)
+
+
+def extra_state(ks, cfg, body, hip_l, hip_r, knee_l, knee_r, codes, obs):
+    """Write the extra state dimensions ``codes`` (``EXTRA_*``) at ``obs[STATE_SIZE + j]``.
+
+    From the body's absolute angle and the hip and knee encoders (rad), the logic state
+    ``ks`` (stance leg, time since heel strike, footsteps) and its settings ``cfg`` (the
+    legs' lengths): the swing ankle's height above the stance ankle and its lead (m), the
+    time since the last heel strike (s), the footsteps counted.
+    """
+    stance = int(ks[KS_STANCE])
+    thigh_m, shank_m = cfg[LC_THIGH_M], cfg[LC_SHANK_M]
+    for j in range(len(codes)):
+        code = codes[j]
+        if code == EXTRA_SWING_FOOT_HEIGHT:
+            below_l = ankle_below_hip(body, hip_l, knee_l, thigh_m, shank_m)
+            below_r = ankle_below_hip(body, hip_r, knee_r, thigh_m, shank_m)
+            value = below_l - below_r if stance == 0 else below_r - below_l
+        elif code == EXTRA_SWING_FOOT_REACH:
+            value = step_length(body, hip_l, hip_r, knee_l, knee_r, 1 - stance, thigh_m, shank_m)
+        elif code == EXTRA_SINCE_HEEL_STRIKE:
+            value = ks[KS_SINCE_TOUCHDOWN]
+        else:
+            value = ks[KS_FOOTSTEPS]
+        obs[STATE_SIZE + j] = value
+
+
+def ankle_below_hip(body, hip, knee, thigh_m, shank_m):
+    """How far a leg's ankle is below the hip (m): ``thigh_m cos(thigh) + shank_m cos(shank)``
+    (angles as :func:`ankle_behind_hip` takes them)."""
+    thigh = body + hip
+    return thigh_m * math.cos(thigh) + shank_m * math.cos(thigh + knee)
+
+
 def ankle_behind_hip(body, hip, knee, thigh_m, shank_m):
     """How far a leg's ankle is behind the hip (m): ``thigh_m sin(thigh) + shank_m sin(shank)``.
 
@@ -499,10 +576,13 @@ __all__ = [
     "GaitLogic",
     "Readings",
     "ankle_behind_hip",
+    "ankle_below_hip",
+    "extra_state",
     "logic_config",
     "logic_tick",
     "reset_logic",
     "stance_swing_state",
+    "state_extra_codes",
     "step_length",
     "steps_per_control",
 ]

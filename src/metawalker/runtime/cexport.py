@@ -47,7 +47,7 @@ from metawalker.io.policyfile import Policy, weights_digest
 from metawalker.learning.qlambda import LearnerParams, agent_rng
 from metawalker.learning.tilecoding import STATE_NAMES, TileCoder
 from metawalker.robot.ends import END_CODES, timeout_steps
-from metawalker.robot.logic import GaitLogic, steps_per_control
+from metawalker.robot.logic import EXTRA_STATE_LAYOUT, EXTRA_STATE_NAMES, GaitLogic, steps_per_control
 from metawalker.robot.params import META, RobotParams
 
 WEIGHT_TYPES = {
@@ -236,14 +236,18 @@ def _c_string(text: str) -> str:
 def check_exportable(policy: Policy) -> None:
     """``ValueError`` unless the C controller computes this policy's state and actions.
 
-    The controller's state is the stance/swing state (``STATE_NAMES``) and an action is a
-    swing-leg torque of the tile coder's action set, mirrored; a policy with another state
+    The controller's state is the stance/swing state (``STATE_NAMES``) and the extras of
+    ``EXTRA_STATE_NAMES`` the policy sees, and an action is a swing-leg torque of the tile
+    coder's action set (or an offset on Meta's PD), mirrored; a policy with another state
     layout or another kind of action needs the C code to grow those first.
     """
-    state = policy.metadata.get("state", list(STATE_NAMES))
-    if list(state) != list(STATE_NAMES) or len(policy.coder.tiles) != len(STATE_NAMES) + 1:
+    extras = list(policy.config.get("state_extras", ()))
+    want = [*STATE_NAMES, *extras]
+    state = policy.metadata.get("state", want)
+    if list(state) != want or len(policy.coder.tiles) != len(want) + 1:
         raise ValueError(
-            f"the policy's state is {list(state)}; the C controller computes {list(STATE_NAMES)} only"
+            f"the policy's state is {list(state)}; the C controller computes {list(STATE_NAMES)} and "
+            f"the extras of its config.state_extras ({extras})"
         )
 
 
@@ -326,7 +330,9 @@ def _header(
     if learning:
         settings += _learning_settings(policy, seed)
     defines = "\n".join(_define(name, value, doc) for name, value, doc in settings)
-    state = ", ".join(STATE_NAMES)
+    extras = policy.config.get("state_extras", ())
+    state = ", ".join((*STATE_NAMES, *extras))
+    codes = ", ".join(str(EXTRA_STATE_NAMES.index(name)) for name in extras) or "0"
     table = (
         "mw_weight_t mw_weights[MW_TABLE_SIZE]; /* the table: mw_weights_initial after mw_init() */\n"
         "extern const mw_weight_t mw_weights_initial[MW_TABLE_SIZE]"
@@ -345,14 +351,16 @@ def _header(
  * Problem {config.get("problem", "?")!s}, seed {config.get("seed", "?")!s}, \
 {float(policy.metadata.get("learning_time_s", 0.0)) / 60:.2f} simulated minutes of learning,
  * policy checksum {policy.metadata.get("checksum", "")[:16]}.
- * State order: {state} (rad, rad/s).
+ * State order: {state} (rad, rad/s; the extras m, s or a count).
  */
 #ifndef METAWALKER_POLICY_H
 #define METAWALKER_POLICY_H
 
 #include <stdint.h>
 
-#define MW_N_STATE 6
+#define MW_N_STATE {coder.config.n_state} /* the stance/swing state's 6 and the extras */
+{_extra_codes()}
+#define MW_EXTRA_CODES {{{codes}}} /* each extra's code, in the state's order */
 #define MW_N_TILINGS {coder.n_tilings}
 #define MW_N_ACTIONS {len(coder.actions)}
 #define MW_TABLE_SIZE UINT32_C({coder.config.table_size})
@@ -397,7 +405,7 @@ def _data(
     policy: Policy, precision: str, learning: bool, seed: int | None, export_id: str
 ) -> tuple[str, int, int]:
     coder = policy.coder
-    n_state = len(STATE_NAMES)
+    n_state = coder.config.n_state
     _, bits_type = _weight_type(precision)
     value_type, _ = WEIGHT_TYPES[precision]
     rounded = rounded_weights(policy.weights, precision)  # refuses weights beyond the precision's range
@@ -518,6 +526,14 @@ def export_c(
     out.mkdir(parents=True, exist_ok=True)
     files = tuple(write_text_atomic(out / name, text) for name, text in texts.items())
     return CExport(files, weights, weight_bytes, data_bytes)
+
+
+def _extra_codes() -> str:
+    """The extra state dimensions' codes (``robot.logic.EXTRA_*``) as ``#define`` lines."""
+    return "\n".join(
+        f"#define MW_EXTRA_{name.upper()} {code} /* {doc} ({unit or 'a count'}) */"
+        for code, (name, unit, doc) in enumerate(EXTRA_STATE_LAYOUT)
+    )
 
 
 def _end_codes() -> str:

@@ -59,14 +59,17 @@ from metawalker.robot.logic import (
     OUT_STEP_LENGTH,
     OUT_TOUCHDOWNS,
     OUT_WORK,
+    STATE_SIZE,
     Command,
     GaitLogic,
     Readings,
     ankle_behind_hip,
+    extra_state,
     logic_config,
     logic_tick,
     reset_logic,
     stance_swing_state,
+    state_extra_codes,
     step_length,
     steps_per_control,
 )
@@ -180,7 +183,10 @@ class OnboardController:
         logic_config(self._cfg, self.gait, self.physics_dt_s, robot)
         self._out = np.zeros(OUT_LOGIC_SIZE)
         self._latches = np.ones(2, dtype=np.uint8)
-        self._obs = np.zeros(6)
+        self.state_extras = tuple(config.get("state_extras", ()))
+        """The extra state dimensions the policy sees after the six (``robot.logic.EXTRA_STATE_NAMES``)."""
+        self._extras = state_extra_codes(self.state_extras)
+        self._obs = np.zeros(STATE_SIZE + len(self._extras))
         self._prev: Readings | None = None
         self._torque = 0.0
         self._action = -1
@@ -376,6 +382,18 @@ class OnboardController:
             int(self._ks[KS_STANCE]),
             self._obs,
         )
+        if self._extras:
+            extra_state(
+                self._ks,
+                self._cfg,
+                r.body_rad,
+                r.hip_l_rad,
+                r.hip_r_rad,
+                r.knee_l_rad,
+                r.knee_r_rad,
+                self._extras,
+                self._obs,
+            )
         if not np.all(np.isfinite(self._obs)):
             raise ValueError(f"non-finite sensor readings: {r}")
         return self._obs

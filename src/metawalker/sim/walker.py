@@ -33,7 +33,13 @@ import numpy as np
 
 from metawalker.robot import logic as L  # noqa: N812 - the logic's layout constants read as L.KS_STANCE
 from metawalker.robot.ends import MAX_PENETRATION_M, clock_jumped, too_deep
-from metawalker.robot.logic import DEFAULT_CONTROL_HZ, GaitLogic, Readings, steps_per_control
+from metawalker.robot.logic import (
+    DEFAULT_CONTROL_HZ,
+    GaitLogic,
+    Readings,
+    state_extra_codes,
+    steps_per_control,
+)
 from metawalker.robot.mjcf import TILE_HALF_DEPTH_M, SimOptions, build_mjcf, ramp_box_pose
 from metawalker.robot.params import GRAVITY_MPS2, META, RobotParams
 from metawalker.robot.terrain import FlatTerrain, RampTerrain, Terrain, TileTerrain
@@ -261,6 +267,7 @@ class Walker:
         self._ks = np.zeros(K.KS_SIZE)
         self._out = np.zeros(K.OUT_SIZE)
         self._obs = np.zeros(K.OBS_SIZE)
+        self._extras: tuple[int, ...] = ()
         g = self.gait
         self._cfg = np.zeros(K.CFG_SIZE)
         self._residual = False
@@ -401,7 +408,7 @@ class Walker:
         self._cfg[K.CFG_TORQUE] = 0.0
         if self._act is not None:
             self._reset_motor()
-        K.write_obs(d.qpos, d.qvel, self._lay, stance, self._obs)
+        self._write_obs(stance)
         self._steps = 0
         self._status = SimStatus.RUNNING
         self._start_x = float(d.qpos[qx])
@@ -443,7 +450,7 @@ class Walker:
         if snap.motor is not None:
             self._act[:] = snap.motor[: K.ACT_SIZE]
             self._line[:] = snap.motor[K.ACT_SIZE :]
-        K.write_obs(self.data.qpos, self.data.qvel, self._lay, int(self._ks[L.KS_STANCE]), self._obs)
+        self._write_obs(int(self._ks[L.KS_STANCE]))
         return self._obs
 
     def set_gait_state(
@@ -477,7 +484,7 @@ class Walker:
         ks[L.KS_UNLATCH_TIMER] = -1.0 if knee_release_in_s is None else max(0.0, delay - knee_release_in_s)
         ks[L.KS_FLEXED] = 1.0 if swing_knee_flexed else 0.0
         ks[L.KS_SINCE_TOUCHDOWN] = since_heel_strike_s
-        K.write_obs(d.qpos, d.qvel, lay, s, self._obs)
+        self._write_obs(s)
         return self._obs
 
     def qpos_address(self, joint: str) -> int:
@@ -497,6 +504,42 @@ class Walker:
         return int(self._lay[{"hip": K.L_VHIP, "knee": K.L_VKNEE, "ankle": K.L_VANKLE}[joint] + side])
 
     # ------------------------------------------------------------------ Meta's PD
+    def _write_obs(self, stance: int) -> None:
+        K.write_obs(self.data.qpos, self.data.qvel, self._lay, stance, self._obs)
+        if self._extras:
+            self._write_extras()
+
+    def _write_extras(self) -> None:
+        q, lay = self._qpos, self._lay
+        L.extra_state(
+            self._ks,
+            self._cfg,
+            q[self._q_pitch],
+            q[lay[K.L_QHIP]],
+            q[lay[K.L_QHIP + 1]],
+            q[lay[K.L_QKNEE]],
+            q[lay[K.L_QKNEE + 1]],
+            self._extras,
+            self._obs,
+        )
+
+    def set_state_extras(self, names: tuple[str, ...]) -> np.ndarray:
+        """Append the extra state dimensions ``names`` (:data:`metawalker.robot.logic.EXTRA_STATE_NAMES`)
+        to :attr:`obs`, in that order (``()``: the 6-D state alone); returns the new state array.
+
+        The state array is replaced when its size changes: take :attr:`obs` (or the
+        :meth:`reset` that follows) after this call.
+        """
+        codes = state_extra_codes(names)
+        if codes != self._extras:
+            self._extras = codes
+            obs = np.zeros(K.OBS_SIZE + len(codes))
+            obs[: K.OBS_SIZE] = self._obs[: K.OBS_SIZE]
+            self._obs = obs
+            if codes:
+                self._write_extras()
+        return self._obs
+
     def set_pd(self, gains: PDLaw | None, rate_hz: float | None = None, residual: bool = False) -> None:
         """Run Meta's PD hip controller inside the physics loop at its own rate.
 
@@ -667,6 +710,8 @@ class Walker:
         ):
             status = _BLEW_UP
         self._status = _STATUS_OF_CODE[status]
+        if self._extras:
+            self._write_extras()
         return StepResult(
             int(out[L.OUT_FOOTSTEPS]),
             out[L.OUT_STEP_LENGTH],
@@ -695,7 +740,8 @@ class Walker:
         """The stance/swing state, updated in place by every step (rad, rad/s).
 
         ``[stance thigh angle, its rate, swing thigh angle, its rate,
-        swing shank angle, its rate]``, all absolute.
+        swing shank angle, its rate]``, all absolute, then the extra dimensions of
+        :meth:`set_state_extras` (none unless set).
         """
         return self._obs
 

@@ -22,6 +22,7 @@ _HOME = {
     "Episode": "episode",
     "EpisodeSummary": "episode",
     "run_episode": "episode",
+    "use_controller": "episode",
     "PROBLEMS": "rewards",
     "RewardScheme": "rewards",
     "reward_scheme": "rewards",
@@ -49,4 +50,5 @@ __all__ = [  # imported on first use (__getattr__)
     "reward_scheme",
     "run_episode",
     "setting_docs",
+    "use_controller",
 ]

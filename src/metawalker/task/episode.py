@@ -45,6 +45,8 @@ class Controller(Protocol):
     ``inner_pd``, when not ``None``, is a PD law (with ``rate_hz``) that the
     Walker runs at its own rate inside the physics loop instead of the torque;
     with a third item ``True`` the torque is a residual offset added to the PD's.
+    ``state_extras``, when present, names the extra state dimensions
+    (:data:`metawalker.robot.logic.EXTRA_STATE_NAMES`) the Walker appends to the state.
     """
 
     name: str
@@ -239,6 +241,16 @@ def pd_residual(inner_pd: tuple | None) -> bool:
     return inner_pd is not None and len(inner_pd) > 2 and bool(inner_pd[2])
 
 
+def use_controller(walker: Walker, controller: Controller) -> None:
+    """Set the walker up for ``controller``: its in-loop PD (or none) and the extra state
+    dimensions it sees (or none). Before the walker's reset."""
+    inner: tuple[PDLaw, float | None] | tuple[PDLaw, float | None, bool] | None = getattr(
+        controller, "inner_pd", None
+    )
+    walker.set_pd(*(inner if inner is not None else (None,)))
+    walker.set_state_extras(getattr(controller, "state_extras", ()))
+
+
 def run_episode(
     episode: Episode,
     controller: Controller,
@@ -252,11 +264,7 @@ def run_episode(
     recording frames or logs). This loop is also the learner's hot loop: keep
     it lean.
     """
-    walker = episode.walker
-    inner: tuple[PDLaw, float | None] | tuple[PDLaw, float | None, bool] | None = getattr(
-        controller, "inner_pd", None
-    )
-    walker.set_pd(*(inner if inner is not None else (None,)))
+    use_controller(episode.walker, controller)
     obs = episode.reset(initial)
     controller.reset(obs)
     if on_step is not None:

@@ -207,6 +207,44 @@ static double mw_step_length(const mw_readings *p, int swing)
     return swing == 1 ? behind_l - behind_r : behind_r - behind_l;
 }
 
+#if MW_N_STATE > 6
+static const int mw_extra_codes[MW_N_STATE - 6] = MW_EXTRA_CODES;
+
+static double mw_ankle_below_hip(double body, double hip, double knee)
+{
+    double thigh = body + hip;
+    return MW_THIGH_M * cos(thigh) + MW_SHANK_M * cos(thigh + knee);
+}
+#endif
+
+/* The state the policy sees: the stance/swing state, then the extras the policy names
+ * (metawalker.robot.logic.extra_state), from the readings and the logic's state. */
+static void mw_state(mw_controller *c, const mw_readings *r)
+{
+    mw_stance_swing_state(r, (int)c->ks[MW_KS_STANCE], c->state);
+#if MW_N_STATE > 6
+    {
+        const int stance = (int)c->ks[MW_KS_STANCE];
+        int j;
+        for (j = 0; j < MW_N_STATE - 6; ++j) {
+            double value;
+            if (mw_extra_codes[j] == MW_EXTRA_SWING_FOOT_HEIGHT) {
+                double below_l = mw_ankle_below_hip(r->body_rad, r->hip_l_rad, r->knee_l_rad);
+                double below_r = mw_ankle_below_hip(r->body_rad, r->hip_r_rad, r->knee_r_rad);
+                value = stance == 0 ? below_l - below_r : below_r - below_l;
+            } else if (mw_extra_codes[j] == MW_EXTRA_SWING_FOOT_REACH) {
+                value = mw_step_length(r, 1 - stance);
+            } else if (mw_extra_codes[j] == MW_EXTRA_SINCE_HEEL_STRIKE) {
+                value = c->ks[MW_KS_SINCE_TOUCHDOWN];
+            } else {
+                value = c->ks[MW_KS_FOOTSTEPS];
+            }
+            c->state[6 + j] = value;
+        }
+    }
+#endif
+}
+
 /* metawalker.robot.logic.logic_tick; returns 1 if a fall detector fired. */
 static int mw_logic_tick(mw_controller *c, const mw_readings *r)
 {
@@ -660,7 +698,7 @@ static void mw_end_control_step(mw_controller *c, const mw_readings *r, int end)
         outcome = mw_first_end(outcome, MW_END_TIMED_OUT);
     }
     if (!(outcome != MW_GOING && outcome == MW_END_BLEW_UP)) {
-        mw_stance_swing_state(r, (int)c->ks[MW_KS_STANCE], c->state);
+        mw_state(c, r);
         if (!mw_state_finite(c->state)) {
             /* Garbage readings: end as a fault, without learning from them. */
             outcome = MW_END_BLEW_UP;
@@ -822,7 +860,7 @@ mw_command mw_start(mw_controller *c, const mw_readings *r, int stance_right)
     c->ks[MW_KS_SINCE_TOUCHDOWN] = 1.0;
     c->latches[0] = c->latches[1] = 1;
     c->prev = *r;
-    mw_stance_swing_state(r, stance, c->state);
+    mw_state(c, r);
 #if MW_LEARNING
     c->x0 = mw_hip_x(c, r);
     if (!mw_state_finite(c->state)) {
@@ -884,7 +922,7 @@ mw_command mw_control_tick_end(mw_controller *c, const mw_readings *r, int end)
 #if MW_LEARNING
     mw_end_control_step(c, r, end);
 #else
-    mw_stance_swing_state(r, (int)c->ks[MW_KS_STANCE], c->state);
+    mw_state(c, r);
     if (end != MW_GOING || !mw_state_finite(c->state)) {
         c->outcome = end != MW_GOING ? end : MW_END_BLEW_UP;
         c->stopped = 1;
