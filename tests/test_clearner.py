@@ -252,6 +252,21 @@ def test_the_exports_ends_and_time_limit_are_the_rulebooks(tmp_path: Path) -> No
     assert steps == 132 and f"#define MW_TIMEOUT_STEPS {steps} " in header
 
 
+def test_the_exports_extra_state_codes_are_the_logics(tmp_path: Path) -> None:
+    """The generated header names each extra state dimension by its code in robot.logic, and lists
+    the policy's in its state's order."""
+    from metawalker.robot.logic import EXTRA_STATE_NAMES, state_extra_codes
+
+    extras = ("since_heel_strike", "swing_foot_height")
+    path = fresh_policy(tmp_path / "p.npz", state_extras=extras, tiles=SMALL)
+    export_c(load_policy(path), tmp_path / "c")
+    header = (tmp_path / "c" / "metawalker_policy.h").read_text()
+    for code, name in enumerate(EXTRA_STATE_NAMES):
+        assert f"#define MW_EXTRA_{name.upper()} {code} " in header
+    assert "#define MW_N_STATE 8 " in header
+    assert f"#define MW_EXTRA_CODES {{{', '.join(map(str, state_extra_codes(extras)))}}} " in header
+
+
 def test_a_float32_table_learns_within_rounding(tmp_path: Path) -> None:
     path = fresh_policy(tmp_path / "p.npz", problem="cot", seed=41, episode_timeout_s=1.2, tiles=SMALL)
     program = build(load_policy(path), tmp_path / "c", weights="float32")

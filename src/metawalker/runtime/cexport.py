@@ -531,7 +531,7 @@ def export_c(
 def _extra_codes() -> str:
     """The extra state dimensions' codes (``robot.logic.EXTRA_*``) as ``#define`` lines."""
     return "\n".join(
-        f"#define MW_EXTRA_{name.upper()} {code} /* {doc} ({unit or 'a count'}) */"
+        f"#define MW_EXTRA_{name.upper()} {code} /* {doc}; {unit or 'a count'} */"
         for code, (name, unit, doc) in enumerate(EXTRA_STATE_LAYOUT)
     )
 
