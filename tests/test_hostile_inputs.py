@@ -64,6 +64,10 @@ _X = '[experiment]\nname = "x"\n'
         (["compare", "--problems", ",", "--algos", "qlambda"], "--problems needs at least one name"),
         (["compare", "--seeds", "0"], "--seeds must be in [1, 1000], got 0"),
         (["compare", "--seeds", "1000000"], "--seeds must be in [1, 1000]"),
+        (["compare", "--seeds", "5-2"], "--seeds needs 1 to 1000 different seeds (A-B with A <= B)"),
+        (["compare", "--seeds", "1,1"], "--seeds needs 1 to 1000 different seeds"),
+        (["compare", "--seeds", "0-x"], "--seeds takes N (seeds 0..N-1), A-B or A,B,..., got '0-x'"),
+        (["compare", "--seeds", "-3"], "--seeds takes N (seeds 0..N-1), A-B or A,B,..."),
     ],
 )
 def test_bad_numbers_on_the_command_line_get_a_named_range(argv: list[str], needle: str, capsys) -> None:

@@ -268,6 +268,13 @@ def test_the_settings_table_shows_every_declared_range() -> None:
         assert f" | `{d['range'].text()}` | " in rows[name], name
 
 
+def test_compare_takes_a_count_a_range_or_a_list_of_seeds() -> None:
+    parser = build_parser()
+    for text, seeds in (("3", [0, 1, 2]), ("4-6", [4, 5, 6]), ("7", list(range(7))), ("2,9,5", [2, 9, 5])):
+        assert parser.parse_args(["compare", "--seeds", text]).seeds == seeds
+    assert parser.parse_args(["compare"]).seeds == [0, 1, 2]
+
+
 # --------------------------------------------------------------------------- knee-release delay
 def test_the_knee_release_delay_is_a_run_setting_that_keeps_the_papers_run_ids() -> None:
     assert "knee_release_delay_s" not in RunConfig().to_dict()  # so every run id from before stays

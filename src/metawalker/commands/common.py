@@ -107,6 +107,32 @@ def seed_count(text: str) -> int:
     return int_at_least("--seeds", 1, MAX_SEEDS)(text)
 
 
+def seed_selection(text: str) -> list[int]:
+    """``--seeds``: ``N`` (seeds 0..N-1), a range ``A-B`` (A..B, both included) or a list ``A,B,...``."""
+    from metawalker.experiments.config import MAX_SEEDS
+    from metawalker.task.spec import MAX_SEED
+
+    if "-" not in text and "," not in text:
+        return list(range(seed_count(text)))
+    try:
+        if "-" in text:
+            low, high = (int(part) for part in text.split("-"))
+            seeds = list(range(low, high + 1))
+        else:
+            seeds = [int(part) for part in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--seeds takes N (seeds 0..N-1), A-B or A,B,..., got {text!r}"
+        ) from None
+    if not seeds or len(set(seeds)) != len(seeds) or len(seeds) > MAX_SEEDS:
+        raise argparse.ArgumentTypeError(
+            f"--seeds needs 1 to {MAX_SEEDS} different seeds (A-B with A <= B), got {text!r}"
+        )
+    if min(seeds) < 0 or max(seeds) > MAX_SEED:
+        raise argparse.ArgumentTypeError(f"--seeds: seeds lie in [0, 2^63 - 1], got {text!r}")
+    return seeds
+
+
 def terrain_type(text: str):
     from metawalker.robot.terrain import parse_terrain
 

@@ -16,7 +16,7 @@ from metawalker.commands.common import (
     int_at_least,
     positive_float,
     positive_int,
-    seed_count,
+    seed_selection,
     seed_type,
     set_items,
     setting_type,
@@ -246,7 +246,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("results") / "compare"
     outcome, report = run_compare(
         problems,
-        list(range(args.seeds)),
+        args.seeds,
         args.minutes,
         algos,
         out,
@@ -339,7 +339,14 @@ def register_compare(sub: Any) -> None:
     minutes = setting_docs(RunConfig)["minutes"]
     cp = sub.add_parser("compare", help="Q(lambda) beside PPO and SAC on the same robot, rewards and budget")
     cp.add_argument("--problems", default="walk", help="comma-separated problems (default walk)")
-    cp.add_argument("--seeds", type=seed_count, default=3, help="seeds 0..N-1 (default 3)")
+    cp.add_argument(
+        "--seeds",
+        type=seed_selection,
+        default=[0, 1, 2],
+        help="N: seeds 0..N-1 (default 3); A-B: seeds A to B; A,B,...: those seeds (runs finished in "
+        "--out are kept: batches of seeds run into one folder, then --seeds over all of them learns only "
+        "what is missing and reports every seed)",
+    )
     cp.add_argument(
         "--minutes",
         type=setting_type("--minutes", minutes["range"], minutes["unit"], integer=False),
